@@ -1,0 +1,85 @@
+"""``hairgraph bench NAME``: each benchmark measured against its peer in the same run.
+
+This package owns running a named benchmark and shaping its result as DESIGN.md's JSON
+object ``{"bench", "machine", "results": {KEY: {"seconds", "rate", "unit", "repeats"}},
+"ratios"}`` (seconds are medians over repeats: these machines are small and noisy).
+"""
+
+from __future__ import annotations
+
+import os
+import platform
+import statistics
+import time
+
+from ..errors import InputError
+
+
+def machine_info() -> dict:
+    cpu = platform.processor() or platform.machine()
+    try:
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                if line.startswith("model name"):
+                    cpu = line.split(":", 1)[1].strip()
+                    break
+    except OSError:
+        pass
+    info = {"cpu": cpu, "cores": os.cpu_count(), "python": platform.python_version()}
+    try:
+        import pyopencl as cl
+
+        devs = [d for p in cl.get_platforms() for d in p.get_devices()]
+        info["opencl_device"] = devs[0].name.strip() if devs else None
+    except Exception:
+        info["opencl_device"] = None
+    return info
+
+
+def median_seconds(fn, repeats: int) -> tuple[float, list[float]]:
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times), times
+
+
+def run(name: str, *, repeats: int | None = None, options: dict | None = None) -> dict:
+    options = options or {}
+    if name == "engine":
+        from .engine import run_engine_bench
+
+        return run_engine_bench(repeats=repeats or 7)
+    if name == "sim":
+        try:
+            from hairgraph_nodes.sim._hc16 import run_hc16
+        except ImportError as e:
+            raise InputError(f"the sim benchmark needs the simulation nodes: {e}") from None
+        kwargs = {"repeats": repeats or 3, "save": options.get("save")}
+        if options.get("chains"):
+            kwargs["chains"] = options["chains"]
+        return run_hc16(**kwargs)
+    if name == "pipeline":
+        try:
+            from hairgraph_nodes.bench_pipeline import run_pipeline_bench
+        except ImportError:
+            raise InputError(
+                "the pipeline benchmark needs the matching and render nodes, not in this version"
+            ) from None
+        return run_pipeline_bench(repeats=repeats or 3)
+    raise InputError(f"unknown benchmark {name!r}")
+
+
+def format_text(result: dict) -> str:
+    lines = [f"bench {result['bench']} on {result['machine'].get('cpu')} ({result['machine'].get('cores')} cores)"]
+    for k, r in result["results"].items():
+        lines.append(
+            f"  {k:<28} {r['seconds'] * 1e3:10.3f} ms  {r['rate']:14.1f} {r['unit']}  (median of {r['repeats']})"
+        )
+    for k, v in result.get("ratios", {}).items():
+        lines.append(f"  {k:<40} {v:10.3f}")
+    for k, v in result.items():
+        if k not in ("bench", "machine", "results", "ratios"):
+            lines.append(f"  {k}: {v}")
+    return "\n".join(lines)

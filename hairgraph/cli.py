@@ -1,0 +1,257 @@
+"""The ``hairgraph`` command line: run, validate, nodes, editor, bench.
+
+This module owns the contract of DESIGN.md: exit code 0 on success; 2 for bad input
+(an unreadable, invalid or unsafe file, a bad ``--set``), with one line on stderr naming
+the file, the node and the field and never a traceback; 1 when a node failed while
+computing, with its id and the reason. ``run`` writes ``DIR/report.json`` and shows
+progress for long nodes on stderr.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from pathlib import Path
+
+from .errors import HairgraphError, InputError
+
+EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
+
+
+class BadInput(Exception):
+    pass
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):  # one line, exit 2, as for any other bad input
+        self.exit(EXIT_BAD_INPUT, f"hairgraph: {message} (see 'hairgraph {self.prog.split()[-1]} --help')\n")
+
+
+def _parse_set(expr: str):
+    if "=" not in expr:
+        raise InputError(f"--set {expr!r}: expected NODE.PARAM=VALUE")
+    ref, raw = expr.split("=", 1)
+    if "." not in ref:
+        raise InputError(f"--set {expr!r}: expected NODE.PARAM=VALUE")
+    from .fileformat import parse_json_document
+
+    try:
+        value = parse_json_document(raw, "--set", max_bytes=1 << 20)
+    except InputError:
+        value = raw  # a bare word is a string: --set head.path=my_head.obj
+    return ref, value
+
+
+class ProgressPrinter:
+    """Progress of long nodes on stderr: a rewritten line on a terminal, a line per
+    10% otherwise (logs of farm jobs stay short)."""
+
+    def __init__(self, stream=None, quiet: bool = False):
+        self.stream = stream or sys.stderr
+        self.tty = hasattr(self.stream, "isatty") and self.stream.isatty()
+        self.quiet = quiet
+        self._last: dict[str, float] = {}
+
+    def __call__(self, event: str, info: dict) -> None:
+        if self.quiet:
+            return
+        nid = info.get("node")
+        if event == "node_progress":
+            f = info["fraction"]
+            last = self._last.get(nid, -1.0)
+            if not self.tty and f - last < 0.1 and f < 1.0:
+                return
+            self._last[nid] = f
+            bar = "#" * int(f * 24)
+            line = f"[{nid}] {bar:<24} {f * 100:5.1f}% {info.get('message', '')}"
+            if self.tty:
+                self.stream.write("\r" + line[:110].ljust(110))
+            else:
+                self.stream.write(line + "\n")
+            self.stream.flush()
+        elif event in ("node_finished", "node_failed") and nid in self._last:
+            st = info["stats"]
+            end = "failed" if st.error else f"done in {st.seconds:.2f} s"
+            self.stream.write(("\r" if self.tty else "") + f"[{nid}] {end}".ljust(110 if self.tty else 0) + "\n")
+            self._last.pop(nid, None)
+        elif event == "node_warning":
+            self.stream.write(f"hairgraph: warning: node {nid!r}: {info['message']}\n")
+
+
+def _collect_report_sections(outputs: dict) -> dict:
+    """Nodes whose outputs have ``report_entries()`` (match results...) add to report.json."""
+    sections: dict[str, list] = {"matches": []}
+    for nid in sorted(outputs):
+        for value in outputs[nid].values():
+            fn = getattr(value, "report_entries", None)
+            if callable(fn):
+                for k, rows in fn().items():
+                    sections.setdefault(k, []).extend(rows)
+    return sections
+
+
+def cmd_run(args) -> int:
+    from .cache import DiskCache, atomic_write_bytes
+    from .evaluate import Evaluator
+    from .fileformat import load
+
+    if args.scheduler or args.workers:
+        raise InputError("distributed execution (--scheduler/--workers) is not available in this version")
+    g = load(args.file)
+    for expr in args.set or []:
+        ref, value = _parse_set(expr)
+        try:
+            g.set(ref, value)
+        except InputError as e:
+            raise InputError(f"--set {expr!r}: {e}") from None
+    g.validate()
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise InputError("--out names a file, not a folder", file=str(out))
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise InputError(f"cannot create the output folder: {e.strerror or e}", file=str(out)) from None
+    disk = None if args.no_cache else DiskCache(args.cache)
+    ev = Evaluator(g, disk=disk, out_dir=out)
+    ev.subscribe(ProgressPrinter(quiet=args.quiet))
+    t0 = time.perf_counter()
+    res = ev.evaluate()
+    wall = time.perf_counter() - t0
+    report = {
+        "graph": str(args.file),
+        "seconds": round(wall, 6),
+        "nodes": [res.stats[nid].as_report() for nid in g.topological_order() if nid in res.stats],
+        **_collect_report_sections(res.outputs),
+    }
+    if res.errors:
+        report["errors"] = [{"id": k, "reason": v} for k, v in sorted(res.errors.items())]
+    atomic_write_bytes(out / "report.json", (json.dumps(report, indent=2, allow_nan=False) + "\n").encode())
+    if args.json:
+        print(json.dumps(report, indent=2))
+    computed = sum(1 for s in res.stats.values() if s.cached is None and not s.error)
+    cached = sum(1 for s in res.stats.values() if s.cached)
+    if not args.quiet:
+        sys.stderr.write(
+            f"hairgraph: {len(res.stats)} nodes ({computed} computed, {cached} from cache) in {wall:.2f} s; "
+            f"report: {out / 'report.json'}\n"
+        )
+    if res.errors:
+        for nid, reason in sorted(res.errors.items()):
+            if not reason.startswith("not computed"):
+                sys.stderr.write(f"hairgraph: node {nid!r} failed: {reason}\n")
+        return EXIT_FAILED
+    return EXIT_OK
+
+
+def cmd_validate(args) -> int:
+    from .fileformat import load
+
+    g = load(args.file)
+    g.validate()
+    print(f"{args.file}: ok ({len(g.nodes)} nodes, {len(g.edges)} edges)")
+    return EXIT_OK
+
+
+def cmd_nodes(args) -> int:
+    from .registry import default_registry
+
+    reg = default_registry()
+    types = [t.describe() for t in reg.types()]
+    if args.json:
+        print(json.dumps({"nodes": types, "problems": reg.load_problems}, indent=2))
+    else:
+        for t in types:
+            ins = ", ".join(f"{p['name']}:{p['type']}" for p in t["inputs"])
+            outs = ", ".join(f"{p['name']}:{p['type']}" for p in t["outputs"])
+            print(f"{t['type']:<22} v{t['version']}  ({ins}) -> ({outs})  {t['doc'][:60]}")
+        for p in reg.load_problems:
+            sys.stderr.write(f"hairgraph: warning: {p}\n")
+    return EXIT_OK
+
+
+def cmd_editor(args) -> int:
+    try:
+        from .editor import main as editor_main  # noqa: F401
+    except ImportError:
+        raise InputError(
+            "the node editor is not part of this version (it needs PySide6 and hairgraph.editor)"
+        ) from None
+    return editor_main(args)
+
+
+def cmd_bench(args) -> int:
+    from . import bench
+
+    result = bench.run(args.name, repeats=args.repeats, options=vars(args))
+    if args.json:
+        print(json.dumps(result, indent=2))
+    else:
+        print(bench.format_text(result))
+    return EXIT_OK
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = _Parser(prog="hairgraph", description="Simulation-based cartoon hair animation as node graphs.")
+    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    r = sub.add_parser("run", help="evaluate a .hgraph file headless")
+    r.add_argument("file")
+    r.add_argument("--out", default="out", help="folder for everything the graph writes and report.json")
+    r.add_argument("--set", action="append", metavar="NODE.PARAM=VALUE", help="override a parameter (JSON value)")
+    c = r.add_mutually_exclusive_group()
+    c.add_argument("--cache", metavar="DIR", default=None, help="disk cache folder (default: the user cache dir)")
+    c.add_argument("--no-cache", action="store_true", help="use no disk cache")
+    s = r.add_mutually_exclusive_group()
+    s.add_argument("--scheduler", metavar="ADDRESS", help="a Dask scheduler (not available yet)")
+    s.add_argument("--workers", type=int, metavar="N", help="a local Dask cluster (not available yet)")
+    r.add_argument("--json", action="store_true", help="print the report as JSON on stdout")
+    r.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    r.set_defaults(fn=cmd_run)
+
+    v = sub.add_parser("validate", help="parse, schema-check and type-check a .hgraph file")
+    v.add_argument("file")
+    v.set_defaults(fn=cmd_validate)
+
+    n = sub.add_parser("nodes", help="list the registered node types")
+    n.add_argument("--json", action="store_true")
+    n.set_defaults(fn=cmd_nodes)
+
+    e = sub.add_parser("editor", help="the Qt node editor")
+    e.add_argument("file", nargs="?")
+    e.add_argument("--screenshot", metavar="PNG")
+    e.set_defaults(fn=cmd_editor)
+
+    b = sub.add_parser("bench", help="benchmarks, each against its peer in the same run")
+    b.add_argument("name", nargs="?", default="engine", choices=("engine", "sim", "pipeline"))
+    b.add_argument("--json", action="store_true")
+    b.add_argument("--repeats", type=int, default=None)
+    b.add_argument("--save", metavar="FILE.npy", default=None)
+    b.add_argument("--chains", type=int, default=None, help="sim: chains in the batch (default: HC16's 8192)")
+    b.set_defaults(fn=cmd_bench)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return args.fn(args)
+    except InputError as e:
+        sys.stderr.write(f"hairgraph: {e}\n")
+        return EXIT_BAD_INPUT
+    except HairgraphError as e:
+        sys.stderr.write(f"hairgraph: {e}\n")
+        return EXIT_FAILED
+    except KeyboardInterrupt:
+        sys.stderr.write("hairgraph: interrupted\n")
+        return 130
+    except BrokenPipeError:
+        os._exit(EXIT_OK)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,82 @@
+"""The evaluation context a node's ``compute`` may ask for (a ``ctx`` argument).
+
+It is the node's only window on the world outside its inputs and parameters:
+progress reports, cooperative cancellation, warnings, input paths resolved relative to
+the graph file, and output paths confined to the run's ``--out`` folder. Nodes never
+print; they call ``ctx.progress``.
+"""
+
+from __future__ import annotations
+
+import os
+import threading
+from pathlib import Path
+from typing import Callable
+
+from .errors import Cancelled, NodeInputError, ParamError
+from .schema import check_relative_path
+
+
+class EvalContext:
+    """Per-node view of one evaluation."""
+
+    def __init__(
+        self,
+        node_id: str,
+        *,
+        base_dir: Path | None = None,
+        out_dir: Path | None = None,
+        cancel_event: threading.Event | None = None,
+        on_progress: Callable[[str, float, str], None] | None = None,
+        on_warning: Callable[[str, str], None] | None = None,
+    ):
+        self.node_id = node_id
+        self.base_dir = Path(base_dir) if base_dir else Path.cwd()
+        self.out_dir = Path(out_dir) if out_dir else None
+        self._cancel = cancel_event or threading.Event()
+        self._on_progress = on_progress
+        self._on_warning = on_warning
+        self.warnings: list[str] = []
+
+    # progress and cancellation -------------------------------------------------
+    def progress(self, fraction: float, message: str = "") -> None:
+        """Report progress in [0, 1]; also a cancellation point."""
+        self.check_cancelled()
+        if self._on_progress is not None:
+            self._on_progress(self.node_id, min(max(float(fraction), 0.0), 1.0), message)
+
+    def check_cancelled(self) -> None:
+        if self._cancel.is_set():
+            raise Cancelled(f"node {self.node_id!r}: cancelled")
+
+    @property
+    def cancelled(self) -> bool:
+        return self._cancel.is_set()
+
+    def warn(self, message: str) -> None:
+        self.warnings.append(message)
+        if self._on_warning is not None:
+            self._on_warning(self.node_id, message)
+
+    # files ---------------------------------------------------------------------
+    def resolve_input(self, path: str) -> Path:
+        """An input file named by a parameter, relative to the graph file's folder."""
+        if not path:
+            raise NodeInputError("no file given")
+        p = Path(os.path.expanduser(path))
+        return p if p.is_absolute() else (self.base_dir / p)
+
+    def output_path(self, relative: str) -> Path:
+        """A path under the run's --out folder; anything else is refused."""
+        if self.out_dir is None:
+            raise NodeInputError("this evaluation has no output folder (--out)")
+        try:
+            check_relative_path(relative)
+        except ParamError as e:
+            raise NodeInputError(str(e)) from None
+        target = (self.out_dir / relative).resolve()
+        root = self.out_dir.resolve()
+        if root != target and root not in target.parents:
+            raise NodeInputError(f"path {relative!r} leaves the output folder")
+        target.parent.mkdir(parents=True, exist_ok=True)
+        return target

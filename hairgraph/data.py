@@ -1,0 +1,132 @@
+"""Data on wires: the ``@wire`` dataclass decorator and its safe binary codec.
+
+Values that travel between nodes are small frozen dataclasses over numpy arrays. This
+module owns turning such a value (or a dict/list/tuple/scalar tree of them) into bytes
+for the disk cache and back, without pickle: arrays go into an ``.npz`` with
+``allow_pickle=False`` and the structure into a JSON header that names each dataclass
+by its registered wire name. Decoding looks names up in the table of registered wire
+types and never imports anything, so a cache file cannot run code. It also estimates a
+value's size for the in-memory cache's byte budget.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import io
+import json
+from typing import Any
+
+import numpy as np
+
+WIRE_TYPES: dict[str, type] = {}
+
+
+def wire(cls=None, *, name: str | None = None):
+    """Make ``cls`` a frozen dataclass that can travel on wires and live in the cache."""
+
+    def wrap(c):
+        dc = dataclasses.dataclass(frozen=True, eq=False)(c)
+        wire_name = name or f"{c.__module__}.{c.__qualname__}"
+        dc.__wire_name__ = wire_name
+        WIRE_TYPES[wire_name] = dc
+        return dc
+
+    return wrap(cls) if cls is not None else wrap
+
+
+class CodecError(ValueError):
+    """The bytes are not a value this codec wrote (or a type it no longer knows)."""
+
+
+def encode(value: Any) -> bytes:
+    arrays: dict[str, np.ndarray] = {}
+
+    def enc(v):
+        if isinstance(v, np.ndarray):
+            if v.dtype == object:
+                raise CodecError("object arrays cannot be cached")
+            key = f"a{len(arrays)}"
+            arrays[key] = v
+            return {"$a": key}
+        if isinstance(v, np.generic):
+            return enc(v.item())
+        if dataclasses.is_dataclass(v) and not isinstance(v, type):
+            wname = getattr(type(v), "__wire_name__", None)
+            if wname is None:
+                raise CodecError(f"{type(v).__name__} is not a @wire type")
+            return {"$w": wname, "f": {f.name: enc(getattr(v, f.name)) for f in dataclasses.fields(v)}}
+        if isinstance(v, tuple):
+            return {"$t": [enc(x) for x in v]}
+        if isinstance(v, list):
+            return [enc(x) for x in v]
+        if isinstance(v, dict):
+            if not all(isinstance(k, str) for k in v):
+                raise CodecError("only dicts with string keys can be cached")
+            return {"$d": {k: enc(x) for k, x in v.items()}}
+        if v is None or isinstance(v, (bool, int, float, str)):
+            if isinstance(v, float) and v != v:
+                return {"$nan": 1}
+            if isinstance(v, float) and v in (float("inf"), float("-inf")):
+                return {"$inf": 1 if v > 0 else -1}
+            return v
+        raise CodecError(f"cannot cache a value of type {type(v).__name__}")
+
+    header = json.dumps(enc(value), separators=(",", ":")).encode()
+    buf = io.BytesIO()
+    np.savez(buf, __header__=np.frombuffer(header, dtype=np.uint8), **arrays)
+    return buf.getvalue()
+
+
+def decode(data: bytes) -> Any:
+    try:
+        with np.load(io.BytesIO(data), allow_pickle=False) as npz:
+            header = json.loads(bytes(npz["__header__"]).decode())
+            arrays = {k: npz[k] for k in npz.files if k != "__header__"}
+    except CodecError:
+        raise
+    except Exception as e:  # zip, npy or json damage: all mean "not ours"
+        raise CodecError(f"unreadable cache value: {e}") from None
+
+    def dec(v):
+        if isinstance(v, list):
+            return [dec(x) for x in v]
+        if isinstance(v, dict):
+            if "$a" in v:
+                return arrays[v["$a"]]
+            if "$w" in v:
+                cls = WIRE_TYPES.get(v["$w"])
+                if cls is None:
+                    raise CodecError(f"unknown wire type {v['$w']!r}")
+                return cls(**{k: dec(x) for k, x in v["f"].items()})
+            if "$t" in v:
+                return tuple(dec(x) for x in v["$t"])
+            if "$d" in v:
+                return {k: dec(x) for k, x in v["$d"].items()}
+            if "$nan" in v:
+                return float("nan")
+            if "$inf" in v:
+                return float("inf") * v["$inf"]
+            raise CodecError("malformed cache header")
+        return v
+
+    try:
+        return dec(header)
+    except (KeyError, TypeError) as e:
+        raise CodecError(f"malformed cache value: {e}") from None
+
+
+def nbytes(value: Any, _depth: int = 0) -> int:
+    """Approximate memory held by ``value`` (arrays dominate; the rest is a guess)."""
+    if _depth > 64:
+        return 64
+    if isinstance(value, np.ndarray):
+        return int(value.nbytes) + 112
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        return 64 + sum(nbytes(getattr(value, f.name), _depth + 1) for f in dataclasses.fields(value))
+    if isinstance(value, (list, tuple)):
+        return 56 + sum(nbytes(v, _depth + 1) for v in value)
+    if isinstance(value, dict):
+        return 64 + sum(nbytes(v, _depth + 1) + len(k) for k, v in value.items())
+    if isinstance(value, (str, bytes)):
+        return 49 + len(value)
+    return 32

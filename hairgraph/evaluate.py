@@ -1,0 +1,368 @@
+"""The lazy, pull-based evaluator: cache keys, caches, timing, errors, progress.
+
+This module owns turning "give me node.port" into the fewest computes. A node's cache
+key is derived here, never by the node author: SHA-256 over its type id and version,
+its canonical parameter values, its declared outside-state fingerprint, and its
+upstream nodes' keys (never over big arrays). Keys are memoised per node and
+forgotten only for what a graph change dirties (the node and its descendants), so an
+unchanged re-evaluation costs a dictionary lookup per requested output. A pull walks
+upstream only until it meets a cached value (memory first, then disk). A failing node
+reports its id and reason; everything that does not depend on it still evaluates.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import threading
+import time
+import traceback
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+from .cache import DiskCache, MemoryCache
+from .context import EvalContext
+from .errors import Cancelled, GraphError, HairgraphError, NodeFailed
+from .graph import Graph
+
+KEY_SCHEME = "hgkey1"
+
+
+@dataclass(slots=True)
+class NodeStats:
+    id: str
+    type: str
+    seconds: float = 0.0
+    cached: str | None = None  # None: computed now; "memory" or "disk": served from cache
+    error: str | None = None
+    warnings: list[str] = field(default_factory=list)
+
+    def as_report(self) -> dict:
+        d = {"id": self.id, "type": self.type, "seconds": round(self.seconds, 6), "cached": self.cached is not None}
+        if self.cached:
+            d["cache"] = self.cached
+        if self.error:
+            d["error"] = self.error
+        if self.warnings:
+            d["warnings"] = list(self.warnings)
+        return d
+
+
+@dataclass
+class EvalResult:
+    """What one evaluation produced: the requested values and what every visited node did."""
+
+    values: dict[tuple[str, str], Any]
+    stats: dict[str, NodeStats]
+    errors: dict[str, str]
+    outputs: dict[str, dict[str, Any]]  # node id -> all of its outputs, for nodes visited
+
+    @property
+    def ok(self) -> bool:
+        return not self.errors
+
+
+def _canonical(value: Any) -> Any:
+    # Params are already validated JSON; floats are normalised so 1 and 1.0 hash alike
+    # only where the declaration made them floats (validate() returns float for float).
+    return value
+
+
+def _freeze(value: Any) -> Any:
+    """Make arrays in a node's outputs read-only: a downstream node that writes into
+    its input would otherwise silently corrupt the cached value."""
+    if isinstance(value, np.ndarray):
+        value.flags.writeable = False
+    elif hasattr(value, "__dataclass_fields__"):
+        for name in value.__dataclass_fields__:
+            v = getattr(value, name)
+            if isinstance(v, np.ndarray):
+                v.flags.writeable = False
+    elif isinstance(value, dict):
+        for v in value.values():
+            _freeze(v)
+    elif isinstance(value, (list, tuple)):
+        for v in value:
+            if isinstance(v, np.ndarray):
+                v.flags.writeable = False
+    return value
+
+
+class Evaluator:
+    """Evaluates one graph, lazily, with memoised keys and two caches.
+
+    listeners get ``(event, info)``: node_started, node_progress (fraction, message),
+    node_finished (stats), node_failed (stats), node_cached (stats), node_warning.
+    """
+
+    def __init__(
+        self,
+        graph: Graph,
+        *,
+        memory: MemoryCache | None = None,
+        disk: DiskCache | None | bool = None,
+        out_dir: str | Path | None = None,
+        base_dir: str | Path | None = None,
+    ):
+        self.graph = graph
+        self.memory = memory if memory is not None else MemoryCache()
+        self.disk = None if disk in (None, False) else disk
+        self.out_dir = Path(out_dir) if out_dir else None
+        self._base_dir = Path(base_dir) if base_dir else None
+        self._keys: dict[str, str] = {}
+        self._fingerprints: dict[str, Any] = {}
+        self._fp_nodes: list[str] = []
+        self._fp_revision = -1
+        self.cancel_event = threading.Event()
+        self._listeners: list[Callable[[str, dict], None]] = []
+        self._unsubscribe = graph.subscribe(self._on_graph_change)
+        self.compute_counts: dict[str, int] = {}
+        # (node, input) -> value for inputs fed from outside (a subgraph preset's
+        # exposed inputs); only used by evaluators that have no shared cache.
+        self.feeds: dict[tuple[str, str], Any] = {}
+
+    # wiring ----------------------------------------------------------------------------
+    @property
+    def base_dir(self) -> Path:
+        if self._base_dir is not None:
+            return self._base_dir
+        return Path(self.graph.path).parent if self.graph.path else Path.cwd()
+
+    def subscribe(self, listener: Callable[[str, dict], None]) -> None:
+        self._listeners.append(listener)
+
+    def _emit(self, event: str, **info) -> None:
+        for fn in list(self._listeners):
+            fn(event, info)
+
+    def _on_graph_change(self, event: str, info: dict) -> None:
+        for nid in info.get("dirty", ()):
+            self._keys.pop(nid, None)
+
+    def close(self) -> None:
+        self._unsubscribe()
+
+    def cancel(self) -> None:
+        self.cancel_event.set()
+
+    # keys ------------------------------------------------------------------------------
+    def _refresh_fingerprints(self) -> None:
+        """Outside state (files) can change between pulls: ask the nodes that declared a
+        fingerprint, and dirty what is downstream of any that changed."""
+        g = self.graph
+        if self._fp_revision != g.revision:
+            self._fp_nodes = [nid for nid, n in g.nodes.items() if n.type.fingerprint is not None]
+            self._fp_revision = g.revision
+        for nid in self._fp_nodes:
+            n = g.nodes[nid]
+            ctx = EvalContext(nid, base_dir=self.base_dir, out_dir=self.out_dir)
+            try:
+                fp = n.type.fingerprint(n.type.instantiate(), dict(n.params), ctx)
+            except Exception as e:  # the compute will report it properly
+                fp = {"fingerprint_error": f"{type(e).__name__}: {e}", "t": time.time_ns()}
+            if self._fingerprints.get(nid, object()) != fp:
+                self._fingerprints[nid] = fp
+                for d in g.downstream(nid):
+                    self._keys.pop(d, None)
+
+    def key(self, node_id: str) -> str:
+        """The node's cache key (memoised until something upstream changes)."""
+        k = self._keys.get(node_id)
+        if k is not None:
+            return k
+        g = self.graph
+        # iterative post-order: a 10,000-node chain must not hit Python's recursion limit
+        stack = [node_id]
+        while stack:
+            nid = stack[-1]
+            if nid in self._keys:
+                stack.pop()
+                continue
+            pending = [e.src for e in g.input_edges(nid) if e.src not in self._keys]
+            if pending:
+                stack.extend(pending)
+                continue
+            stack.pop()
+            n = g.nodes[nid]
+            t = n.type
+            doc = [
+                KEY_SCHEME,
+                t.type_id,
+                t.version,
+                getattr(t, "content_hash", ""),
+                n.params,
+                self._fingerprints.get(nid),
+                [[e.dst_port, self._keys[e.src], e.src_port] for e in g.input_edges(nid)],
+            ]
+            if t.side_effect:
+                doc.append(str(self.out_dir))
+            blob = json.dumps(doc, sort_keys=True, separators=(",", ":"), ensure_ascii=True)
+            self._keys[nid] = hashlib.sha256(blob.encode()).hexdigest()
+        return self._keys[node_id]
+
+    # evaluation ------------------------------------------------------------------------
+    def evaluate(self, targets: list[str] | None = None) -> EvalResult:
+        """Evaluate ``targets`` ("node" or "node.port"; default: every sink). Never raises
+        for a node's failure (see ``EvalResult.errors``); raises Cancelled if cancelled."""
+        g = self.graph
+        self.cancel_event.clear()
+        wanted: list[tuple[str, str | None]] = []
+        for t in targets if targets is not None else g.sinks():
+            nid, _, port = t.partition(".")
+            if nid not in g.nodes:
+                raise GraphError(f"no node {nid!r}")
+            if port and port not in g.nodes[nid].type.outputs:
+                raise GraphError(f"{g.nodes[nid].type_id} has no output {port!r}", node=nid, field=port)
+            wanted.append((nid, port or None))
+        self._refresh_fingerprints()
+
+        outputs: dict[str, dict[str, Any]] = {}
+        stats: dict[str, NodeStats] = {}
+        errors: dict[str, str] = {}
+        stack = [nid for nid, _ in reversed(wanted)]
+        expanded: set[str] = set()
+        while stack:
+            nid = stack[-1]
+            if nid in outputs or nid in errors:
+                stack.pop()
+                continue
+            n = g.nodes[nid]
+            key = self.key(nid)
+            if nid not in expanded:
+                hit = self._lookup(nid, key)
+                if hit is not None:
+                    outputs[nid], stats[nid] = hit
+                    stack.pop()
+                    continue
+                expanded.add(nid)
+                ups = [e.src for e in g.input_edges(nid) if e.src not in outputs and e.src not in errors]
+                if ups:
+                    stack.extend(ups)
+                    continue
+            stack.pop()
+            failed_up = sorted({e.src for e in g.input_edges(nid) if e.src in errors})
+            missing = [
+                p
+                for p, s in n.type.inputs.items()
+                if not s.optional and g.input_edge(nid, p) is None and (nid, p) not in self.feeds
+            ]
+            st = NodeStats(nid, n.type_id)
+            if failed_up:
+                st.error = f"not computed: upstream node {failed_up[0]!r} failed"
+            elif missing:
+                st.error = f"required input {missing[0]!r} is not connected"
+            if st.error:
+                errors[nid] = st.error
+                stats[nid] = st
+                self._emit("node_failed", node=nid, stats=st)
+                continue
+            inputs = {}
+            for p in n.type.inputs:
+                e = g.input_edge(nid, p)
+                inputs[p] = outputs[e.src][e.src_port] if e is not None else self.feeds.get((nid, p))
+            outputs_or_none = self._compute(nid, key, inputs, st)
+            stats[nid] = st
+            if outputs_or_none is None:
+                errors[nid] = st.error
+            else:
+                outputs[nid] = outputs_or_none
+
+        values = {}
+        for nid, port in wanted:
+            if nid in outputs:
+                for p in [port] if port else list(g.nodes[nid].type.outputs):
+                    values[(nid, p)] = outputs[nid][p]
+        return EvalResult(values=values, stats=stats, errors=errors, outputs=outputs)
+
+    def _lookup(self, nid: str, key: str):
+        n = self.graph.nodes[nid]
+        if n.type.side_effect:
+            return None
+        value = self.memory.get(key)
+        if value is not None:  # the hot path of an unchanged re-evaluation: keep it bare
+            return value, NodeStats(nid, n.type.type_id, 0.0, "memory")
+        t0 = time.perf_counter()
+        source = "memory"
+        if value is None and self.disk is not None:
+            value = self.disk.get(key)
+            source = "disk"
+            if value is not None:
+                _freeze(value)
+                self.memory.put(key, value)
+        if value is None:
+            return None
+        st = NodeStats(nid, n.type_id, seconds=time.perf_counter() - t0, cached=source)
+        self._emit("node_cached", node=nid, stats=st)
+        return value, st
+
+    def _compute(self, nid: str, key: str, inputs: dict, st: NodeStats):
+        n = self.graph.nodes[nid]
+        nt = n.type
+        ctx = EvalContext(
+            nid,
+            base_dir=self.base_dir,
+            out_dir=self.out_dir,
+            cancel_event=self.cancel_event,
+            on_progress=lambda node, f, msg: self._emit("node_progress", node=node, fraction=f, message=msg),
+            on_warning=lambda node, msg: self._emit("node_warning", node=node, message=msg),
+        )
+        ctx.check_cancelled()
+        self._emit("node_started", node=nid)
+        kwargs = dict(inputs)
+        kwargs.update(n.params)
+        if nt.wants_context:
+            kwargs["ctx"] = ctx
+        self.compute_counts[nid] = self.compute_counts.get(nid, 0) + 1
+        t0 = time.perf_counter()
+        try:
+            result = nt.instantiate().compute(**kwargs)
+            if not isinstance(result, dict) or set(result) != set(nt.outputs):
+                got = sorted(result) if isinstance(result, dict) else type(result).__name__
+                raise HairgraphError(f"compute returned {got}, expected the outputs {sorted(nt.outputs)}")
+        except Cancelled:
+            raise
+        except Exception as e:
+            st.seconds = time.perf_counter() - t0
+            st.error = _reason(e)
+            st.warnings = ctx.warnings
+            self._emit("node_failed", node=nid, stats=st)
+            return None
+        st.seconds = time.perf_counter() - t0
+        st.warnings = ctx.warnings
+        _freeze(result)
+        if not nt.side_effect:
+            self.memory.put(key, result)
+            if self.disk is not None:
+                self.disk.put(key, result)
+        self._emit("node_finished", node=nid, stats=st)
+        return result
+
+    def pull(self, *refs: str):
+        """Values for "node.port" refs; raises NodeFailed for the first failed one."""
+        if not refs:
+            raise GraphError("evaluate needs at least one 'node.port'")
+        for r in refs:
+            if "." not in r:
+                raise GraphError(f"{r!r} must look like 'node.port'")
+        res = self.evaluate(list(refs))
+        out = []
+        for r in refs:
+            nid, port = r.split(".", 1)
+            if (nid, port) not in res.values:
+                failed = next((k for k in res.errors if not res.errors[k].startswith("not computed")), nid)
+                raise NodeFailed(failed, res.errors.get(failed, "not computed"))
+            out.append(res.values[(nid, port)])
+        return out[0] if len(out) == 1 else tuple(out)
+
+
+def _reason(e: Exception) -> str:
+    msg = str(e) or type(e).__name__
+    if isinstance(e, (HairgraphError, ValueError, FileNotFoundError, KeyError)):
+        return msg
+    # An unexpected exception is a bug in a node: keep where it happened, on one line.
+    tb = traceback.extract_tb(e.__traceback__)
+    where = f" (at {Path(tb[-1].filename).name}:{tb[-1].lineno})" if tb else ""
+    return f"{type(e).__name__}: {msg}{where}"
