@@ -54,6 +54,22 @@ class Registry:
             except Exception as e:  # a pack's own bug must not take the runner down
                 self.load_problems.append(f"node pack {ep.name!r}: {type(e).__name__}: {e}")
 
+    def load_env_packs(self, spec: str | None = None) -> None:
+        """Node packs named in ``$HAIRGRAPH_NODE_PACKS`` ("module:function" entries,
+        os.pathsep separated): for developing a pack without installing it. This names
+        modules through the environment of the user's own shell, never through a file."""
+        spec = os.environ.get("HAIRGRAPH_NODE_PACKS", "") if spec is None else spec
+        import importlib
+
+        for item in filter(None, spec.split(os.pathsep)):
+            mod, _, attr = item.partition(":")
+            try:
+                obj = getattr(importlib.import_module(mod), attr or "node_classes")
+                for cls in obj() if callable(obj) else obj:
+                    self.register(cls, source=item)
+            except Exception as e:
+                self.load_problems.append(f"node pack {item!r}: {type(e).__name__}: {e}")
+
     def load_presets(self, folder: str | Path) -> None:
         from .presets import load_presets_into
 
@@ -101,6 +117,7 @@ def default_registry() -> Registry:
     if _DEFAULT is None:
         r = Registry()
         r.load_entry_points()
+        r.load_env_packs()
         for d in user_preset_dirs():
             if d.is_dir():
                 r.load_presets(d)

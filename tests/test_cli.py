@@ -1,0 +1,113 @@
+"""The command line as users call it: run, --set, report.json, exit codes, nodes, bench."""
+
+from __future__ import annotations
+
+import json
+
+from hairgraph.fileformat import save
+from hairgraph.graph import Graph
+
+
+def _graph_file(registry, tmp_path, counter=None, fail=False):
+    g = Graph(registry)
+    g.add("test.source", "s", value=2.0, counter=counter.path if counter else "")
+    g.add("test.add", "a", k=1.0, counter=counter.path if counter else "")
+    g.add("test.write", "w", file="result.txt")
+    g.connect("s.out", "a.a")
+    g.connect("a.out", "w.a")
+    if fail:
+        g.add("test.fail", "broken", reason="the lock layout is empty")
+    p = tmp_path / "g.hgraph"
+    save(g, p)
+    return p
+
+
+def test_run_writes_report_and_outputs_then_reuses_the_disk_cache(run_cli, registry, tmp_path, counter):
+    p = _graph_file(registry, tmp_path, counter)
+    out = tmp_path / "out"
+    res = run_cli("run", p, "--out", out)
+    assert res.returncode == 0, res.stderr
+    assert (out / "result.txt").read_text() == "3.0"
+    report = json.loads((out / "report.json").read_text())
+    assert {n["id"] for n in report["nodes"]} == {"s", "a", "w"}
+    assert all(set(n) >= {"id", "type", "seconds", "cached"} for n in report["nodes"])
+    assert report["matches"] == []
+    res = run_cli("run", p, "--out", out, "--json")
+    report = json.loads(res.stdout)
+    # pull-based: "a" comes from the disk cache, so its upstream "s" is not even visited
+    assert {n["id"]: n["cached"] for n in report["nodes"]} == {"a": True, "w": False}
+    assert counter() == {"src": 1, "add": 1}
+
+
+def test_set_overrides_a_parameter(run_cli, registry, tmp_path):
+    p = _graph_file(registry, tmp_path)
+    res = run_cli("run", p, "--out", tmp_path / "o", "--set", "a.k=10", "--no-cache")
+    assert res.returncode == 0, res.stderr
+    assert (tmp_path / "o" / "result.txt").read_text() == "12.0"
+
+
+def test_bad_set_values_exit_2_with_one_line(run_cli, registry, tmp_path):
+    p = _graph_file(registry, tmp_path)
+    for expr, words in [
+        ("a.k=lots", "expected a number"),
+        ("a.nope=1", "no parameter"),
+        ("ghost.k=1", "no node"),
+        ("justtext", "NODE.PARAM=VALUE"),
+        ("w.file=../../x.txt", "climbs out"),
+    ]:
+        res = run_cli("run", p, "--out", tmp_path / "o", "--set", expr)
+        assert res.returncode == 2, (expr, res.stderr)
+        assert words in res.stderr and len(res.stderr.strip().splitlines()) == 1, res.stderr
+
+
+def test_a_failing_node_exits_1_naming_it_and_still_runs_the_rest(run_cli, registry, tmp_path):
+    p = _graph_file(registry, tmp_path, fail=True)
+    out = tmp_path / "out"
+    res = run_cli("run", p, "--out", out)
+    assert res.returncode == 1
+    assert "node 'broken' failed: the lock layout is empty" in res.stderr
+    assert (out / "result.txt").read_text() == "3.0"
+    assert json.loads((out / "report.json").read_text())["errors"][0]["id"] == "broken"
+
+
+def test_validate_and_missing_files(run_cli, registry, tmp_path):
+    p = _graph_file(registry, tmp_path)
+    assert run_cli("validate", p).returncode == 0
+    res = run_cli("validate", tmp_path / "nope.hgraph")
+    assert res.returncode == 2 and "no such file" in res.stderr
+    res = run_cli("run", tmp_path, "--out", tmp_path / "o")
+    assert res.returncode == 2 and "folder" in res.stderr
+
+
+def test_nodes_json_lists_ports_and_params(run_cli):
+    res = run_cli("nodes", "--json")
+    assert res.returncode == 0
+    types = {t["type"]: t for t in json.loads(res.stdout)["nodes"]}
+    src = types["test.source"]
+    assert src["params"][0] == {
+        "name": "value",
+        "kind": "float",
+        "default": 1.0,
+        "doc": "the number",
+        "min": -1e9,
+        "max": 1e9,
+    }
+    assert types["test.add"]["inputs"][0] == {"name": "a", "type": "float", "optional": False, "doc": ""}
+
+
+def test_bench_engine_json(run_cli):
+    res = run_cli("bench", "engine", "--json", "--repeats", "3")
+    assert res.returncode == 0, res.stderr
+    out = json.loads(res.stdout)
+    assert out["bench"] == "engine" and out["machine"]["cores"] >= 1
+    assert {"chain_cold", "chain_unchanged", "chain_change_mid", "fan_cold", "fan_unchanged", "fan_change_mid"} <= set(
+        out["results"]
+    )
+    assert out["chain_recomputed_after_change"] == 500 and out["fan_recomputed_after_change"] == 1
+    for r in out["results"].values():
+        assert set(r) == {"seconds", "rate", "unit", "repeats"} and r["seconds"] > 0
+
+
+def test_usage_errors_exit_2(run_cli):
+    res = run_cli("frobnicate")
+    assert res.returncode == 2 and "Traceback" not in res.stderr
