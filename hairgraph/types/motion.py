@@ -38,8 +38,10 @@ class ImpulseDesigns:
         window, about head_pivot; smooth in/out
     head_translation: (D, 3) float64, metres the head moves over the window
     head_pivot: (D, 3) float64, head space pivot of the head rotation (the neck)
-    lock_mask: (D, K) bool or (D, 0) for "all locks"; lock_ids names the K columns
-    lock_ids: K lock ids lock_mask refers to (empty: the design applies to every lock)
+    all_locks: (D,) bool, the design acts on every lock (its lock_mask row is unused)
+    lock_mask: (D, K) bool, for designs that name their locks: which of lock_ids they
+        act on (K may be 0 when no design names locks)
+    lock_ids: the K lock ids lock_mask's columns refer to
     """
 
     names: tuple
@@ -57,6 +59,7 @@ class ImpulseDesigns:
     head_rotation: np.ndarray
     head_translation: np.ndarray
     head_pivot: np.ndarray
+    all_locks: np.ndarray
     lock_mask: np.ndarray
     lock_ids: tuple = ()
 

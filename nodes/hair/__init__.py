@@ -1,0 +1,1 @@
+"""Hair nodes: the sparse hair model of locks (``hair.build_strands``) and its splines."""

@@ -1,0 +1,1 @@
+"""Impulse design: the animator's force impulses (wind, head moves, forces on strands)."""
