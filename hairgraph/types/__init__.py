@@ -6,7 +6,8 @@ shape, dtype and space of every array. ``hair`` owns the head and the hair model
 their own modules here.
 """
 
+from .animation import Animation, Camera, CameraTrack
 from .hair import HairModel, HeadMesh
 from .motion import ImpulseDesigns, MotionDB
 
-__all__ = ["HeadMesh", "HairModel", "ImpulseDesigns", "MotionDB"]
+__all__ = ["Animation", "Camera", "CameraTrack", "HeadMesh", "HairModel", "ImpulseDesigns", "MotionDB"]

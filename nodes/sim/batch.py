@@ -66,6 +66,7 @@ class SimBatch:
         for name in ("link_lengths", "masses", "stiffness", "damping"):
             if not np.all(np.isfinite(getattr(model, name))):
                 raise NodeInputError(f"hair model: non-finite {name}")
+        _refuse_extreme_forces(impulses, model)
         chains, q0 = batch_model(model, D)
         try:  # stability depends on the lock, not on the design: check one design's K chains
             check_stability(chains.subset(np.arange(K)), dt)
@@ -91,16 +92,17 @@ class SimBatch:
 
         kwargs = {"dt": dt, "steps_per_frame": steps, "n_frames": n_frames, "progress": progress}
         try:
-            if use == "opencl":
-                from ._aba_opencl import simulate_opencl
+            with np.errstate(over="ignore", invalid="ignore"):  # divergence is reported below, not warned
+                if use == "opencl":
+                    from ._aba_opencl import simulate_opencl
 
-                sim = simulate_opencl(chains, drive, q0, omega0, precision=precision, **kwargs)
-                ran = precision
-            else:
-                from ._aba_reference import simulate_reference
+                    sim = simulate_opencl(chains, drive, q0, omega0, precision=precision, **kwargs)
+                    ran = precision
+                else:
+                    from ._aba_reference import simulate_reference
 
-                sim = simulate_reference(chains, drive, q0, omega0, **kwargs)
-                ran = "float64"
+                    sim = simulate_reference(chains, drive, q0, omega0, **kwargs)
+                    ran = "float64"
         except ValueError as e:
             raise NodeInputError(f"simulation failed: {e}") from None
         if not (np.all(np.isfinite(sim.points)) and np.all(np.isfinite(sim.velocities))):
@@ -111,3 +113,21 @@ class SimBatch:
         if not math.isfinite(float(np.abs(db.points).max())):
             raise NodeInputError("non-finite database")
         return {"db": db}
+
+
+# A force more than this many times a link's weight accelerates a link by more than
+# ~500 g: no hair design needs it, and it only ever ends in a diverged integration.
+MAX_FORCE_OVER_WEIGHT = 500.0
+
+
+def _refuse_extreme_forces(impulses: ImpulseDesigns, model: HairModel) -> None:
+    weight = float(model.masses.min()) * 9.81
+    force = impulses.magnitude * (impulses.kind == 2) * np.abs(impulses.weights).max(axis=1)
+    wind = impulses.drag * impulses.magnitude * (impulses.kind == 0) * (1.0 + impulses.gust_amplitude)
+    worst = np.maximum(force, wind)
+    d = int(np.argmax(worst))
+    if worst[d] > MAX_FORCE_OVER_WEIGHT * weight:
+        raise NodeInputError(
+            f"design {impulses.names[d]!r} pushes a link with {worst[d]:.3g} N, {worst[d] / weight:.0f} times its "
+            f"weight; at most {MAX_FORCE_OVER_WEIGHT:.0f} times can be simulated"
+        )
