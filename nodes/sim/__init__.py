@@ -1,0 +1,1 @@
+"""Batch simulation of hair chains: the static model, the numpy reference, the OpenCL kernels and the HC16 bench."""

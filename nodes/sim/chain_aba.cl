@@ -1,0 +1,464 @@
+// Batch articulated-body algorithm for hair chains (ball joints), one kernel, two precisions.
+//
+// Build options (set by _aba_opencl.py):
+//   -DREAL=float|double  -DW=1|2|4|8|16 (chains per work item, in SIMD lanes)
+//   -DNL=<links per chain>  -DFORCING=0|1 (external forces/wind)  -DHEAD=0|1 (moving head)
+//   -DUSE_FP64 when REAL=double
+// Layout (structure of arrays, lanes innermost): chains are grouped W at a time; group g's
+// parameter p is at params[(g*NPARAM + p)*W + lane], its state value s at
+// state[(g*NSTATE + s)*W + lane]. The state is q (x,y,z,w) then omega (3) for every link.
+// Math as in _aba_reference.py: spatial vectors (angular, linear) in body coordinates, the
+// head as a moving base with gravity folded into its acceleration, implicit joint damping
+// added to D_i, semi-implicit Euler, q <- q * exp(dt*omega/2) normalised.
+
+#ifdef USE_FP64
+#pragma OPENCL EXTENSION cl_khr_fp64 : enable
+#endif
+
+#define CAT_(a, b) a##b
+#define CAT(a, b) CAT_(a, b)
+#if W == 1
+#define V REAL
+#define LD(off, p) ((p)[(off)])
+#define ST(x, off, p) ((p)[(off)] = (x))
+#define SEL(a, b, c) ((c) ? (b) : (a))
+#else
+#define V CAT(REAL, W)
+#define LD(off, p) CAT(vload, W)((off), (p))
+#define ST(x, off, p) CAT(vstore, W)((x), (off), (p))
+#define SEL(a, b, c) select((a), (b), (c))
+#endif
+#define K(x) ((REAL)(x))
+
+// per-link parameters (derived on the host, in float64, then cast)
+#define PL_LEN 0   // link length l
+#define PL_M 1     // mass m
+#define PL_AXX 2   // Ixx + m (l/2)^2: rigid inertia about the joint, link axes
+#define PL_AYY 3   // Iyy
+#define PL_AZZ 4   // Izz + m (l/2)^2
+#define PL_K 5     // spring k
+#define PL_C 6     // damping c
+#define PL_RX 7    // conj(rest) x,y,z,w
+#define PL_WT 11   // link weight of the push force
+#define NPL 12
+// per-chain parameters, after the NL*NPL link block
+#define PC_ROOT 0   // root position (3), head space
+#define PC_FORCE 3  // (3)
+#define PC_WIND 6   // (3)
+#define PC_DRAG 9
+#define PC_START 10
+#define PC_DUR 11
+#define PC_GAMP 12
+#define PC_GFREQ 13 // 2 pi f
+#define PC_GPHASE 14
+#define PC_HROT 15  // (3)
+#define PC_HTRANS 18 // (3)
+#define PC_PIVOT 21  // (3)
+#define PC_HSTART 24
+#define PC_HDUR 25
+#define NPC 26
+#define NPARAM (NL * NPL + NPC)
+#define NSTATE (NL * 7)
+#define NOUT (6 * (NL + 1))
+
+typedef struct { V x, y, z; } V3;
+typedef struct { V x, y, z, w; } V4;
+typedef struct { V a[9]; } M3;             // general 3x3, row major
+typedef struct { V xx, yy, zz, xy, xz, yz; } S3;  // symmetric 3x3
+
+inline V3 v3(V x, V y, V z) { V3 r; r.x = x; r.y = y; r.z = z; return r; }
+inline V3 cross3(V3 a, V3 b) { return v3(a.y * b.z - a.z * b.y, a.z * b.x - a.x * b.z, a.x * b.y - a.y * b.x); }
+inline V3 add3(V3 a, V3 b) { return v3(a.x + b.x, a.y + b.y, a.z + b.z); }
+inline V3 sub3(V3 a, V3 b) { return v3(a.x - b.x, a.y - b.y, a.z - b.z); }
+inline V3 scl3(V s, V3 a) { return v3(s * a.x, s * a.y, s * a.z); }
+inline V3 mv(M3 m, V3 v) {
+    return v3(m.a[0] * v.x + m.a[1] * v.y + m.a[2] * v.z, m.a[3] * v.x + m.a[4] * v.y + m.a[5] * v.z,
+              m.a[6] * v.x + m.a[7] * v.y + m.a[8] * v.z);
+}
+inline V3 mtv(M3 m, V3 v) {
+    return v3(m.a[0] * v.x + m.a[3] * v.y + m.a[6] * v.z, m.a[1] * v.x + m.a[4] * v.y + m.a[7] * v.z,
+              m.a[2] * v.x + m.a[5] * v.y + m.a[8] * v.z);
+}
+inline V3 sv(S3 s, V3 v) {
+    return v3(s.xx * v.x + s.xy * v.y + s.xz * v.z, s.xy * v.x + s.yy * v.y + s.yz * v.z,
+              s.xz * v.x + s.yz * v.y + s.zz * v.z);
+}
+inline M3 mm(M3 p, M3 q) {
+    M3 r;
+    for (int i = 0; i < 3; ++i)
+        for (int j = 0; j < 3; ++j)
+            r.a[3 * i + j] = p.a[3 * i] * q.a[j] + p.a[3 * i + 1] * q.a[3 + j] + p.a[3 * i + 2] * q.a[6 + j];
+    return r;
+}
+inline M3 s2m(S3 s) {
+    M3 r;
+    r.a[0] = s.xx; r.a[1] = s.xy; r.a[2] = s.xz;
+    r.a[3] = s.xy; r.a[4] = s.yy; r.a[5] = s.yz;
+    r.a[6] = s.xz; r.a[7] = s.yz; r.a[8] = s.zz;
+    return r;
+}
+// E^T S E for symmetric S (result symmetric)
+inline S3 sandwich_s(M3 E, S3 S) {
+    M3 T = mm(s2m(S), E);
+    S3 r;
+    r.xx = E.a[0] * T.a[0] + E.a[3] * T.a[3] + E.a[6] * T.a[6];
+    r.yy = E.a[1] * T.a[1] + E.a[4] * T.a[4] + E.a[7] * T.a[7];
+    r.zz = E.a[2] * T.a[2] + E.a[5] * T.a[5] + E.a[8] * T.a[8];
+    r.xy = E.a[0] * T.a[1] + E.a[3] * T.a[4] + E.a[6] * T.a[7];
+    r.xz = E.a[0] * T.a[2] + E.a[3] * T.a[5] + E.a[6] * T.a[8];
+    r.yz = E.a[1] * T.a[2] + E.a[4] * T.a[5] + E.a[7] * T.a[8];
+    return r;
+}
+// E^T B E for general B
+inline M3 sandwich_g(M3 E, M3 B) {
+    M3 T = mm(B, E);
+    M3 r;
+    for (int i = 0; i < 3; ++i)
+        for (int j = 0; j < 3; ++j)
+            r.a[3 * i + j] = E.a[i] * T.a[j] + E.a[3 + i] * T.a[3 + j] + E.a[6 + i] * T.a[6 + j];
+    return r;
+}
+inline M3 quat_mat(V4 q) {
+    M3 r;
+    V x = q.x, y = q.y, z = q.z, w = q.w;
+    r.a[0] = K(1) - K(2) * (y * y + z * z); r.a[1] = K(2) * (x * y - z * w); r.a[2] = K(2) * (x * z + y * w);
+    r.a[3] = K(2) * (x * y + z * w); r.a[4] = K(1) - K(2) * (x * x + z * z); r.a[5] = K(2) * (y * z - x * w);
+    r.a[6] = K(2) * (x * z - y * w); r.a[7] = K(2) * (y * z + x * w); r.a[8] = K(1) - K(2) * (x * x + y * y);
+    return r;
+}
+inline V4 qmul(V4 a, V4 b) {
+    V4 r;
+    r.x = a.w * b.x + b.w * a.x + a.y * b.z - a.z * b.y;
+    r.y = a.w * b.y + b.w * a.y + a.z * b.x - a.x * b.z;
+    r.z = a.w * b.z + b.w * a.z + a.x * b.y - a.y * b.x;
+    r.w = a.w * b.w - a.x * b.x - a.y * b.y - a.z * b.z;
+    return r;
+}
+#if W == 1
+#define ANY(c) (c)
+#else
+#define ANY(c) any(c)
+#endif
+
+// unit quaternion of the rotation vector v. The per-step rotation is small, so the fast path
+// is a polynomial in |v|^2 (no sqrt, no trig), exact to rounding for |v| <= 0.5 rad; a lane
+// group with any larger angle takes the library sincos instead.
+inline V4 qexp3(V3 v) {
+    const V th2 = v.x * v.x + v.y * v.y + v.z * v.z;
+    V s, c;
+    if (ANY(th2 > K(0.25))) {
+        const V th = sqrt(th2);
+        const V ths = SEL(th, (V)K(1), th < K(1e-4));
+        s = sincos(K(0.5) * ths, &c);
+        s = SEL(s / ths, K(0.5) - th2 * K(1.0 / 48.0), th < K(1e-4));
+        c = SEL(c, K(1) - th2 * K(0.125), th < K(1e-4));
+    } else {
+        const V x2 = K(0.25) * th2;  // (th/2)^2 <= 1/16
+        // sin(x)/(2x) and cos(x), Taylor to x^12 (remainder < 1e-17 here)
+        s = K(0.5) * (K(1) + x2 * (K(-1.0 / 6) + x2 * (K(1.0 / 120) + x2 * (K(-1.0 / 5040) + x2 * (K(1.0 / 362880) + x2 * (K(-1.0 / 39916800) + x2 * K(1.0 / 6227020800)))))));
+        c = K(1) + x2 * (K(-0.5) + x2 * (K(1.0 / 24) + x2 * (K(-1.0 / 720) + x2 * (K(1.0 / 40320) + x2 * (K(-1.0 / 3628800) + x2 * K(1.0 / 479001600))))));
+    }
+    V4 r;
+    r.x = s * v.x; r.y = s * v.y; r.z = s * v.z; r.w = c;
+    return r;
+}
+// atan2(n, w) for n >= 0, w >= 0, branch free: Cephes' range reduction and polynomial
+// (float: atanf, 3 ranges; double: atan's rational P/Q with MOREBITS), ~1 ulp.
+inline V atan2_pos(V n, V w) {
+#ifdef USE_FP64
+    const REAL t_mid = 0.66;
+#else
+    const REAL t_mid = 0.4142135623730950f;
+#endif
+    const V c2v = SEL((V)K(0), (V)K(1), n > K(2.414213562373095) * w);
+    const V c1v = SEL((V)K(0), (V)K(1), n > t_mid * w);
+    const V c1 = c1v - c2v;  // middle range only
+    // num/den: (n, w) low, (n - w, n + w) middle, (-w, n) high
+    const V num = n - c1 * w - c2v * (n + w);
+    const V den = w + c1 * n + c2v * (n - w);
+    const V x = num / den;
+    const V z = x * x;
+#ifdef USE_FP64
+    const V p = (((K(-8.750608600031904122785E-1) * z + K(-1.615753718733365076637E1)) * z + K(-7.500855792314704667340E1)) * z + K(-1.228866684490136173410E2)) * z + K(-6.485021904942025371773E1);
+    const V q = ((((z + K(2.485846490142306297962E1)) * z + K(1.650270098316988542046E2)) * z + K(4.328810604912902668951E2)) * z + K(4.853903996359136964868E2)) * z + K(1.945506571482613964425E2);
+    const V r = x * z * p / q + x + (c2v + K(0.5) * c1) * K(6.123233995736765886130E-17);
+#else
+    const V p = ((K(8.05374449538e-2) * z - K(1.38776856032E-1)) * z + K(1.99777106478E-1)) * z - K(3.33329491539E-1);
+    const V r = p * z * x + x;
+#endif
+    return c2v * K(1.5707963267948966) + c1 * K(0.7853981633974483) + r;
+}
+// rotation vector of a unit quaternion (short way round)
+inline V3 qlog3(V4 q) {
+    V sg = SEL((V)K(1), (V)K(-1), q.w < K(0));
+    V x = sg * q.x, y = sg * q.y, z = sg * q.z, w = sg * q.w;
+    V n = sqrt(x * x + y * y + z * z);
+    V ns = SEL(n, (V)K(1), n < K(1e-4));
+    V ws = SEL((V)K(1), w, n < K(1e-4));
+    V r = n / ws;
+    V f = SEL(K(2) * atan2_pos(n, w) / ns, K(2) / ws * (K(1) - r * r * K(1.0 / 3.0)), n < K(1e-4));
+    return v3(f * x, f * y, f * z);
+}
+
+// Advance every chain by nsteps steps of dt from time t0 (the state in place), then write
+// the world points and point velocities at t0 + nsteps*dt to out[(g*NOUT + 6*j + c)*W + lane]
+// (j = point 0..NL, c = px, py, pz, vx, vy, vz).
+// The moving base (root frame) at time t: head rotation Rw, root spatial velocity (w, u) and
+// acceleration (aw, au, gravity folded in) in root coordinates, root world position.
+inline void base_state(const REAL t, const V3 hrot, const V3 htr, const V3 rxe, const V3 pivot, const V3 e,
+                       const V hstart, const V hdur, const V3 grav, const V3 root, M3* Rw, V3* w, V3* u,
+                       V3* aw, V3* au, V3* proot) {
+#if HEAD
+    V uu = (t - hstart) / hdur;
+    const V inside = SEL((V)K(0), (V)K(1), (uu > K(0)) && (uu < K(1)));
+    uu = clamp(uu, K(0), K(1));
+    const V s = uu * uu * uu * (K(10) - K(15) * uu + K(6) * uu * uu);
+    const V ds = inside * K(30) * uu * uu * (K(1) - uu) * (K(1) - uu) / hdur;
+    const V dds = inside * K(60) * uu * (K(1) - uu) * (K(1) - K(2) * uu) / (hdur * hdur);
+    const M3 R = quat_mat(qexp3(scl3(s, hrot)));
+    *Rw = R;
+    const V3 Tl = mtv(R, htr);
+    const V3 rt = add3(rxe, Tl);
+    *w = scl3(ds, hrot);
+    *u = scl3(ds, rt);
+    *aw = scl3(dds, hrot);
+    *au = sub3(sub3(scl3(dds, rt), scl3(ds * ds, cross3(hrot, Tl))), mtv(R, grav));
+    *proot = add3(add3(mv(R, e), pivot), scl3(s, htr));
+#else
+    for (int k = 0; k < 9; ++k) Rw->a[k] = (V)K(0);
+    Rw->a[0] = Rw->a[4] = Rw->a[8] = (V)K(1);
+    *w = v3((V)K(0), (V)K(0), (V)K(0));
+    *u = *w;
+    *aw = *w;
+    *au = v3(-grav.x, -grav.y, -grav.z);
+    *proot = root;
+#endif
+}
+
+__kernel void chain_steps(__global const REAL* restrict params, const REAL t0, const REAL dt, const int nsteps,
+                          const REAL gx, const REAL gy, const REAL gz, __global REAL* restrict state,
+                          __global REAL* restrict out) {
+    const int g = get_global_id(0);
+    __global const REAL* P = params;
+    const int pb = g * NPARAM;
+    const int pc = pb + NL * NPL;
+#define PLINK(i, f) LD(pb + (i) * NPL + (f), P)
+#define PCH(f) LD(pc + (f), P)
+
+    V4 qs[NL];
+    V3 ws[NL];
+    for (int i = 0; i < NL; ++i) {
+        const int sb = g * NSTATE + 7 * i;
+        qs[i].x = LD(sb, state); qs[i].y = LD(sb + 1, state); qs[i].z = LD(sb + 2, state); qs[i].w = LD(sb + 3, state);
+        ws[i] = v3(LD(sb + 4, state), LD(sb + 5, state), LD(sb + 6, state));
+    }
+    M3 Es[NL];
+    V3 cwS[NL], cuS[NL], pwS[NL], puS[NL], DuS[NL];
+    M3 DAS[NL], DBS[NL];
+
+    const V3 grav = v3((V)gx, (V)gy, (V)gz);
+    const V3 root = v3(PCH(PC_ROOT), PCH(PC_ROOT + 1), PCH(PC_ROOT + 2));
+    const V3 hrot = v3(PCH(PC_HROT), PCH(PC_HROT + 1), PCH(PC_HROT + 2));
+    const V3 htr = v3(PCH(PC_HTRANS), PCH(PC_HTRANS + 1), PCH(PC_HTRANS + 2));
+    const V3 pivot = v3(PCH(PC_PIVOT), PCH(PC_PIVOT + 1), PCH(PC_PIVOT + 2));
+    const V3 e = sub3(root, pivot);
+    const V3 rxe = cross3(hrot, e);
+    const V hstart = PCH(PC_HSTART), hdur = PCH(PC_HDUR);
+#if FORCING
+    const V3 fpush = v3(PCH(PC_FORCE), PCH(PC_FORCE + 1), PCH(PC_FORCE + 2));
+    const V3 wind = v3(PCH(PC_WIND), PCH(PC_WIND + 1), PCH(PC_WIND + 2));
+    const V drag = PCH(PC_DRAG), fstart = PCH(PC_START), fdur = PCH(PC_DUR);
+    const V gamp = PCH(PC_GAMP), gom = PCH(PC_GFREQ), gph = PCH(PC_GPHASE);
+#endif
+
+    for (int n = 0; n < nsteps; ++n) {
+        const REAL t = t0 + (REAL)n * dt;
+        // ---- the moving base at time t
+        V3 w, u, aw, au;
+        M3 Rw;
+        V3 proot;
+        base_state(t, hrot, htr, rxe, pivot, e, hstart, hdur, grav, root, &Rw, &w, &u, &aw, &au, &proot);
+#if FORCING
+        V xe = (t - fstart) / SEL(fdur, (V)K(1), fdur <= K(0));
+        V sx = sinpi(xe);
+        V env = SEL((V)K(0), sx * sx, (fdur > K(0)) && (xe >= K(0)) && (xe <= K(1)));
+        V eg = env * (K(1) + gamp * sin(gom * t + gph));
+        const V3 fp = scl3(eg, fpush);
+        const V3 wv = scl3(eg, wind);
+#endif
+        // ---- pass 1: velocities and bias forces, root to tip
+        for (int i = 0; i < NL; ++i) {
+            if (i > 0) {
+                const V ry = -PLINK(i - 1, PL_LEN);
+                u.x -= ry * w.z;
+                u.z += ry * w.x;
+            }
+            const M3 R = quat_mat(qs[i]);
+            M3 E;
+            for (int a = 0; a < 3; ++a)
+                for (int b = 0; b < 3; ++b) E.a[3 * a + b] = R.a[3 * b + a];
+            Es[i] = E;
+            const V3 om = ws[i];
+            w = add3(mv(E, w), om);
+            u = mv(E, u);
+            cwS[i] = cross3(w, om);
+            cuS[i] = cross3(u, om);
+            const V m = PLINK(i, PL_M);
+            const V cy = K(-0.5) * PLINK(i, PL_LEN);
+            // h = I v with the COM at (0, cy, 0): c x u = (cy u.z, 0, -cy u.x)
+            const V3 hw = v3(PLINK(i, PL_AXX) * w.x + m * cy * u.z, PLINK(i, PL_AYY) * w.y,
+                             PLINK(i, PL_AZZ) * w.z - m * cy * u.x);
+            const V3 hu = v3(m * (u.x - cy * w.z), m * u.y, m * (u.z + cy * w.x));
+            V3 pw = add3(cross3(w, hw), cross3(u, hu));
+            V3 pu = cross3(w, hu);
+#if FORCING
+            Rw = mm(Rw, R);
+            // COM velocity, w x c = (-w.z cy, 0, w.x cy)
+            const V3 vc = mv(Rw, v3(u.x - w.z * cy, u.y, u.z + w.x * cy));
+            const V3 F = add3(scl3(PLINK(i, PL_WT), fp), scl3(drag, sub3(wv, vc)));
+            const V3 f = mtv(Rw, F);
+            // p -= (c x f, f)
+            pw.x -= cy * f.z;
+            pw.z += cy * f.x;
+            pu = sub3(pu, f);
+#endif
+            pwS[i] = pw;
+            puS[i] = pu;
+        }
+        // ---- pass 2: articulated inertias, tip to root
+        S3 A, C;
+        M3 Bm;
+        V3 pAw, pAu;
+        A.xx = A.yy = A.zz = A.xy = A.xz = A.yz = (V)K(0);
+        C = A;
+        for (int k = 0; k < 9; ++k) Bm.a[k] = (V)K(0);
+        pAw = v3((V)K(0), (V)K(0), (V)K(0));
+        pAu = pAw;
+        for (int i = NL - 1; i >= 0; --i) {
+            const V m = PLINK(i, PL_M);
+            const V mcy = K(-0.5) * m * PLINK(i, PL_LEN);
+            A.xx += PLINK(i, PL_AXX);
+            A.yy += PLINK(i, PL_AYY);
+            A.zz += PLINK(i, PL_AZZ);
+            Bm.a[2] += mcy;
+            Bm.a[6] -= mcy;
+            C.xx += m;
+            C.yy += m;
+            C.zz += m;
+            pAw = add3(pAw, pwS[i]);
+            pAu = add3(pAu, puS[i]);
+            // joint torque: spring on the rest deviation, damping
+            V4 rc;
+            rc.x = PLINK(i, PL_RX); rc.y = PLINK(i, PL_RX + 1); rc.z = PLINK(i, PL_RX + 2); rc.w = PLINK(i, PL_RX + 3);
+            const V3 phi = qlog3(qmul(rc, qs[i]));
+            const V kk = PLINK(i, PL_K), cc = PLINK(i, PL_C);
+            const V3 uv = v3(-kk * phi.x - cc * ws[i].x - pAw.x, -kk * phi.y - cc * ws[i].y - pAw.y,
+                             -kk * phi.z - cc * ws[i].z - pAw.z);
+            // D = A + dt c I, inverted by cofactors
+            const V dxx = A.xx + dt * cc, dyy = A.yy + dt * cc, dzz = A.zz + dt * cc;
+            S3 Di;
+            Di.xx = dyy * dzz - A.yz * A.yz;
+            Di.yy = dxx * dzz - A.xz * A.xz;
+            Di.zz = dxx * dyy - A.xy * A.xy;
+            Di.xy = A.xz * A.yz - A.xy * dzz;
+            Di.xz = A.xy * A.yz - A.xz * dyy;
+            Di.yz = A.xy * A.xz - dxx * A.yz;
+            const V idet = K(1) / (dxx * Di.xx + A.xy * Di.xy + A.xz * Di.xz);
+            Di.xx *= idet; Di.yy *= idet; Di.zz *= idet; Di.xy *= idet; Di.xz *= idet; Di.yz *= idet;
+            const M3 Dm = s2m(Di);
+            const M3 DA = mm(Dm, s2m(A));
+            const M3 DB = mm(Dm, Bm);
+            const V3 Du = sv(Di, uv);
+            DAS[i] = DA;
+            DBS[i] = DB;
+            DuS[i] = Du;
+            if (i == 0) break;
+            // Ia = IA - U D^-1 U^T with U = [A; B^T]
+            const M3 Am = s2m(A);
+            const M3 ADA = mm(Am, DA);
+            const M3 ADB = mm(Am, DB);
+            S3 Aa, Ca;
+            Aa.xx = A.xx - ADA.a[0]; Aa.yy = A.yy - ADA.a[4]; Aa.zz = A.zz - ADA.a[8];
+            Aa.xy = A.xy - ADA.a[1]; Aa.xz = A.xz - ADA.a[2]; Aa.yz = A.yz - ADA.a[5];
+            M3 Ba;
+            for (int k = 0; k < 9; ++k) Ba.a[k] = Bm.a[k] - ADB.a[k];
+            // B^T DB, symmetric part only
+#define BTDB(i0, j0) (Bm.a[i0] * DB.a[j0] + Bm.a[3 + i0] * DB.a[3 + j0] + Bm.a[6 + i0] * DB.a[6 + j0])
+            Ca.xx = C.xx - BTDB(0, 0); Ca.yy = C.yy - BTDB(1, 1); Ca.zz = C.zz - BTDB(2, 2);
+            Ca.xy = C.xy - BTDB(0, 1); Ca.xz = C.xz - BTDB(0, 2); Ca.yz = C.yz - BTDB(1, 2);
+#undef BTDB
+            const V3 cw = cwS[i], cu = cuS[i];
+            const V3 paw = add3(add3(pAw, sv(Aa, cw)), add3(mv(Ba, cu), sv(A, Du)));
+            const V3 pau = add3(add3(pAu, mtv(Ba, cw)), add3(sv(Ca, cu), mtv(Bm, Du)));
+            // to the parent: rotate by E^T, shift by r = (0, ry, 0)
+            const M3 E = Es[i];
+            const S3 A2 = sandwich_s(E, Aa);
+            const M3 B2 = sandwich_g(E, Ba);
+            const S3 C2 = sandwich_s(E, Ca);
+            const V ry = -PLINK(i - 1, PL_LEN);
+            const V ry2 = ry * ry;
+            A.xx = A2.xx + K(2) * ry * B2.a[2] + ry2 * C2.zz;
+            A.yy = A2.yy;
+            A.zz = A2.zz - K(2) * ry * B2.a[6] + ry2 * C2.xx;
+            A.xy = A2.xy + ry * B2.a[5];
+            A.xz = A2.xz - ry * B2.a[0] + ry * B2.a[8] - ry2 * C2.xz;
+            A.yz = A2.yz - ry * B2.a[3];
+            // B + r x C: row 0 += ry C row 2, row 2 -= ry C row 0
+            Bm = B2;
+            Bm.a[0] += ry * C2.xz; Bm.a[1] += ry * C2.yz; Bm.a[2] += ry * C2.zz;
+            Bm.a[6] -= ry * C2.xx; Bm.a[7] -= ry * C2.xy; Bm.a[8] -= ry * C2.xz;
+            C = C2;
+            const V3 fu = mtv(E, pau);
+            pAu = fu;
+            pAw = mtv(E, paw);
+            pAw.x += ry * fu.z;
+            pAw.z -= ry * fu.x;
+        }
+        // ---- pass 3: accelerations root to tip, then the semi-implicit Euler update
+        for (int i = 0; i < NL; ++i) {
+            if (i > 0) {
+                const V ry = -PLINK(i - 1, PL_LEN);
+                au.x -= ry * aw.z;
+                au.z += ry * aw.x;
+            }
+            const M3 E = Es[i];
+            aw = add3(mv(E, aw), cwS[i]);
+            au = add3(mv(E, au), cuS[i]);
+            const V3 qdd = sub3(DuS[i], add3(mv(DAS[i], aw), mv(DBS[i], au)));
+            aw = add3(aw, qdd);
+            const V3 om = add3(ws[i], scl3((V)dt, qdd));
+            ws[i] = om;
+            V4 qn = qmul(qs[i], qexp3(scl3((V)dt, om)));
+            const V inv = rsqrt(qn.x * qn.x + qn.y * qn.y + qn.z * qn.z + qn.w * qn.w);
+            qn.x *= inv; qn.y *= inv; qn.z *= inv; qn.w *= inv;
+            qs[i] = qn;
+        }
+    }
+    for (int i = 0; i < NL; ++i) {
+        const int sb = g * NSTATE + 7 * i;
+        ST(qs[i].x, sb, state); ST(qs[i].y, sb + 1, state); ST(qs[i].z, sb + 2, state); ST(qs[i].w, sb + 3, state);
+        ST(ws[i].x, sb + 4, state); ST(ws[i].y, sb + 5, state); ST(ws[i].z, sb + 6, state);
+    }
+    // ---- world points and point velocities at the end time
+    {
+        M3 R;
+        V3 w, u, aw, au, p;
+        base_state(t0 + (REAL)nsteps * dt, hrot, htr, rxe, pivot, e, hstart, hdur, grav, root, &R, &w, &u, &aw, &au, &p);
+        V3 vp = mv(R, u);
+        V3 ww = mv(R, w);
+        const int ob = g * NOUT;
+        ST(p.x, ob, out); ST(p.y, ob + 1, out); ST(p.z, ob + 2, out);
+        ST(vp.x, ob + 3, out); ST(vp.y, ob + 4, out); ST(vp.z, ob + 5, out);
+        for (int i = 0; i < NL; ++i) {
+            R = mm(R, quat_mat(qs[i]));
+            ww = add3(ww, mv(R, ws[i]));
+            const V l = PLINK(i, PL_LEN);
+            const V3 seg = v3(-l * R.a[1], -l * R.a[4], -l * R.a[7]);
+            vp = add3(vp, cross3(ww, seg));
+            p = add3(p, seg);
+            const int o = ob + 6 * (i + 1);
+            ST(p.x, o, out); ST(p.y, o + 1, out); ST(p.z, o + 2, out);
+            ST(vp.x, o + 3, out); ST(vp.y, o + 4, out); ST(vp.z, o + 5, out);
+        }
+    }
+}
