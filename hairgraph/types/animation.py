@@ -57,7 +57,12 @@ class CameraTrack:
 
     def camera(self, frame: int) -> Camera:
         return Camera(
-            self.positions[frame], self.targets[frame], self.ups[frame], float(self.fov_deg[frame]), self.width, self.height
+            self.positions[frame],
+            self.targets[frame],
+            self.ups[frame],
+            float(self.fov_deg[frame]),
+            self.width,
+            self.height,
         )
 
 

@@ -93,6 +93,14 @@ def transported_frames(dirs: np.ndarray, reference: np.ndarray) -> tuple[np.ndar
     return n1, np.cross(dirs, n1)
 
 
+def rotate(R: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """R applied to every vector of v. R: (S, F, 3, 3), v: (S, F, ..., 3) -> like v.
+    (One batched matmul: several times faster than the equivalent einsum.)"""
+    S, F = R.shape[:2]
+    flat = v.reshape(S, F, -1, 3)
+    return np.matmul(flat, np.swapaxes(R, -1, -2)).reshape(v.shape)
+
+
 def _reference_vectors(dirs: np.ndarray) -> np.ndarray:
     """(K, 3): per lock, the head axis least aligned with its average root link."""
     mean_root = dirs[..., 0, :].reshape(-1, dirs.shape[-3], 3).mean(axis=0)
@@ -120,19 +128,19 @@ def encode_motion_db(db: MotionDB) -> dict[str, np.ndarray]:
     lengths = np.linalg.norm(seg, axis=-1)  # (S, F, K, L)
     link_lengths = np.median(lengths.reshape(S * F, K, L1 - 1), axis=0)  # (K, L)
     # Directions in head space, so that a head move adds nothing to encode.
-    dirs = np.einsum("sfij,sfklj->sfkli", rot_t, seg / np.maximum(lengths[..., None], 1e-30))
+    dirs = rotate(rot_t, seg / np.maximum(lengths[..., None], 1e-30))
     enc = np.right_shift(oct_encode(dirs), _DIR_BITS_DROP)
     dirs_q = oct_decode(np.left_shift(enc, _DIR_BITS_DROP))  # what the decoder will see
-    roots = np.einsum("sfij,sfkj->sfki", rot_t, pts[:, :, :, 0] - pose[:, :, None, :3, 3])
+    roots = rotate(rot_t, pts[:, :, :, 0] - pose[:, :, None, :3, 3])
     root0 = roots.reshape(S * F, K, 3).mean(axis=0)  # the roots are fixed to the head
-    vel, vscale = _q8(np.einsum("sfij,sfklj->sfkli", rot_t, np.asarray(db.velocities, dtype=np.float64)))
+    vel, vscale = _q8(rotate(rot_t, np.asarray(db.velocities, dtype=np.float64)))
     # Boundary offsets in frames carried along each decoded chain: nearly constant in time
     # (a boundary line follows its centerline through a spring), so their deltas are tiny.
     reference = _reference_vectors(dirs_q)
     frames = _point_frames(dirs_q, reference)  # (S, F, K, L+1, 3, 3)
     boff_world = np.asarray(db.boundary, dtype=np.float64) - pts[..., None, :]
-    boff_head = np.einsum("sfij,sfklmj->sfklmi", rot_t, boff_world)
-    boff, bscale = _q8(np.einsum("sfklij,sfklmj->sfklmi", frames, boff_head))
+    boff_head = rotate(rot_t, boff_world)
+    boff, bscale = _q8(np.matmul(boff_head, np.swapaxes(frames, -1, -2)))
     meta = {
         "format": FORMAT,
         "version": VERSION,
@@ -186,14 +194,14 @@ def decode_motion_db(arrays: dict[str, np.ndarray], name: str = "motion database
             ],
             axis=3,
         )
-        pts = np.einsum("sfij,sfklj->sfkli", rot, local) + pose[:, :, None, None, :3, 3]
+        pts = rotate(rot, local) + pose[:, :, None, None, :3, 3]
         vel = _undelta(arrays["velocities"], axis=1).astype(np.float64) * meta["velocity_scale"]
-        vel = np.einsum("sfij,sfklj->sfkli", rot, vel)
+        vel = rotate(rot, vel)
         frames = _point_frames(dirs, arrays["reference"].astype(np.float64))
         boff = _undelta(arrays["boundary"], axis=1).astype(np.float64) * meta["boundary_scale"]
         if vel.shape != pts.shape or boff.shape != (S, F, K, L + 1, 2, 3):
             raise ValueError("array shapes disagree")
-        boff = np.einsum("sfij,sfklmj->sfklmi", rot, np.einsum("sfklji,sfklmj->sfklmi", frames, boff))
+        boff = rotate(rot, np.matmul(boff, frames))
         dfields = {
             f: arrays[f"design.{f}"] for f in ImpulseDesigns.__dataclass_fields__ if f not in ("names", "lock_ids")
         }

@@ -6,32 +6,7 @@ import numpy as np
 import pytest
 
 from hairgraph import EvalContext, NodeInputError
-from hairgraph_nodes.hair.build_strands import BuildStrands
-from hairgraph_nodes.impulse.design import ImpulseDesign
-from hairgraph_nodes.mesh.load_head import LoadHead
-from hairgraph_nodes.sim.batch import SimBatch
-
-
-def _defaults(cls):
-    return cls.__hairgraph_node__.default_params()
-
-
-@pytest.fixture(scope="module")
-def hair():
-    ctx = EvalContext("t")
-    head = LoadHead().compute(**_defaults(LoadHead), ctx=ctx)["head"]
-    return BuildStrands().compute(head=head, **{**_defaults(BuildStrands), "links": 6}, ctx=ctx)["model"]
-
-
-def designs(items, **grid):
-    params = {**_defaults(ImpulseDesign), "grid_kinds": [], "designs": items, **grid}
-    return ImpulseDesign().compute(**params)["impulses"]
-
-
-def simulate(hair, imp, ctx=None, **params):
-    p = {**_defaults(SimBatch), "backend": "numpy", "duration": 0.5, **params}
-    return SimBatch().compute(model=hair, impulses=imp, ctx=ctx or EvalContext("sim"), **p)["db"]
-
+from tests.support.sim_fixtures import designs, simulate
 
 STILL = {"kind": "wind", "magnitude": 0.0, "drag": 0.0, "gust": 0.0}
 
@@ -59,7 +34,15 @@ def test_wind_blows_tips_downwind_only_on_the_locks_it_names(hair):
     imp = designs(
         [
             {"kind": "wind", "direction": [1, 0, 0], "magnitude": 4.0, "gust": 0.0, "start": 0.0, "duration": 0.5},
-            {"kind": "wind", "direction": [1, 0, 0], "magnitude": 4.0, "gust": 0.0, "start": 0.0, "duration": 0.5, "locks": [lock]},
+            {
+                "kind": "wind",
+                "direction": [1, 0, 0],
+                "magnitude": 4.0,
+                "gust": 0.0,
+                "start": 0.0,
+                "duration": 0.5,
+                "locks": [lock],
+            },
         ]
     )
     db = simulate(hair, imp)

@@ -1,0 +1,614 @@
+"""Docked viewers: frames with a timeline, a 3D orbit view, S(t), match errors, key frames.
+
+Viewers read the latest evaluated outputs (``EditorState.outputs``: node id -> port ->
+value) and pick what to show by duck typing on the value, never by a hard-coded node
+list: rendered frames (an array of images) if some node made them, else an Animation,
+else a MotionDB, else a HairModel at rest. Types that other node packs add later
+(sketches, matches, render frames) are looked for by their attributes, so a viewer
+whose data is absent shows a short note instead of failing. The selected node wins
+when it has something to show; otherwise the most downstream node does.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pyqtgraph as pg
+from PySide6.QtCore import QRectF, Qt, QTimer, Signal
+from PySide6.QtGui import QColor, QPainter
+from PySide6.QtWidgets import (
+    QComboBox,
+    QDoubleSpinBox,
+    QHBoxLayout,
+    QLabel,
+    QPushButton,
+    QSlider,
+    QVBoxLayout,
+    QWidget,
+)
+
+from . import render2d, theme
+
+pg.setConfigOptions(background="#222427", foreground="#c8ccd2", antialias=True)
+
+FPS = 24.0
+
+
+# what to show ---------------------------------------------------------------------------
+def _is(value, name: str) -> bool:
+    return type(value).__name__ == name
+
+
+def pick(outputs: dict, order: list[str], selected: str | None, pred):
+    """(node id, value) of the first output satisfying ``pred``: the selected node
+    first, then nodes from the most downstream up."""
+    ids = ([selected] if selected in outputs else []) + [n for n in reversed(order) if n in outputs and n != selected]
+    for nid in ids:
+        for v in outputs[nid].values():
+            try:
+                if pred(v):
+                    return nid, v
+            except Exception:
+                continue
+    return None, None
+
+
+def frames_array(v):
+    """Rendered frames as (T, H, W, 3|4) uint8, from any value that holds them."""
+    for attr in ("images", "frames", "pixels"):
+        a = getattr(v, attr, None)
+        if isinstance(a, np.ndarray) and a.ndim == 4 and a.shape[-1] in (3, 4):
+            return a
+    if isinstance(v, np.ndarray) and v.ndim == 4 and v.shape[-1] in (3, 4) and v.dtype == np.uint8:
+        return v
+    return None
+
+
+class Motion:
+    """A uniform view of something that moves: frames of locks (and maybe a camera)."""
+
+    def __init__(self, kind, points, boundary, lock_ids, groups, head_pose=None, camera=None, source=""):
+        self.kind, self.points, self.boundary = kind, points, boundary
+        self.lock_ids, self.groups = tuple(lock_ids), tuple(groups)
+        self.head_pose, self.camera, self.source = head_pose, camera, source
+
+    @property
+    def n_frames(self) -> int:
+        return int(self.points.shape[0])
+
+    def locks(self, t: int, highlight: str | None = None) -> list[render2d.Lock]:
+        out = []
+        for k, lid in enumerate(self.lock_ids):
+            g = self.groups[k] if k < len(self.groups) else ""
+            b = self.boundary[t, k] if self.boundary is not None else None
+            out.append(
+                render2d.Lock(
+                    np.asarray(self.points[t, k], float),
+                    None if b is None else np.asarray(b[:, 0], float),
+                    None if b is None else np.asarray(b[:, 1], float),
+                    theme.group_colour(g, k),
+                    lid == highlight,
+                )
+            )
+        return out
+
+
+def model_boundary(m) -> np.ndarray:
+    """A HairModel's rest boundary points (K, L+1, 2, 3), world = head space."""
+    from scipy.spatial.transform import Rotation
+
+    K, L1 = m.rest_points.shape[:2]
+    L = L1 - 1
+    idx = np.minimum(np.arange(L1), L - 1)
+    rots = m.link_rotations[:, idx].reshape(-1, 4)
+    off = m.boundary_offsets.reshape(K * L1, 2, 3)
+    R = Rotation.from_quat(rots)
+    world = np.stack([R.apply(off[:, 0]), R.apply(off[:, 1])], axis=1).reshape(K, L1, 2, 3)
+    return m.rest_points[:, :, None, :] + world
+
+
+def find_motion(outputs, order, selected) -> Motion | None:
+    nid, v = pick(outputs, order, selected, lambda v: _is(v, "Animation"))
+    if v is not None:
+        return Motion("Animation", v.points, v.boundary, v.lock_ids, v.groups, v.head_pose, v.camera, nid)
+    nid, v = pick(outputs, order, selected, lambda v: _is(v, "MotionDB"))
+    if v is not None:
+        S, F = v.points.shape[:2]
+        pts = np.asarray(v.points).reshape(S * F, *v.points.shape[2:])
+        bnd = np.asarray(v.boundary).reshape(S * F, *v.boundary.shape[2:])
+        pose = np.asarray(v.head_pose).reshape(S * F, 4, 4)
+        groups = _groups_for(outputs, v.lock_ids)
+        return Motion("MotionDB", pts, bnd, v.lock_ids, groups, pose, None, nid)
+    nid, v = pick(outputs, order, selected, lambda v: _is(v, "HairModel"))
+    if v is not None:
+        try:
+            bnd = model_boundary(v)[None]
+        except Exception:
+            bnd = None
+        return Motion("HairModel", v.rest_points[None], bnd, v.lock_ids, v.groups, None, None, nid)
+    return None
+
+
+def _groups_for(outputs, lock_ids):
+    for outs in outputs.values():
+        for v in outs.values():
+            if _is(v, "HairModel") and tuple(v.lock_ids) == tuple(lock_ids):
+                return v.groups
+    return tuple("" for _ in lock_ids)
+
+
+def find_head(outputs, order, selected):
+    _, v = pick(outputs, order, selected, lambda v: _is(v, "HeadMesh"))
+    return v
+
+
+# the scene widget ----------------------------------------------------------------------
+class SceneView(QWidget):
+    """Head and locks through a camera: orbit with the left button, zoom with the wheel
+    (unless ``locked`` to a shot camera)."""
+
+    clicked = Signal(float, float, object)  # u, v pixels, QMouseEvent
+    dragged = Signal(float, float, object)
+    released = Signal(float, float, object)
+
+    def __init__(self, parent=None):
+        super().__init__(parent)
+        self.azimuth, self.elevation, self.distance = 25.0, 10.0, 0.75
+        self.target = np.array([0.0, -0.02, 0.0])
+        self.fov = 30.0
+        self.fixed_cam: render2d.Cam | None = None
+        self.image_size: tuple[int, int] | None = None  # the shot's pixel size when fixed
+        self.head = None
+        self.pose = None
+        self.locks: list[render2d.Lock] = []
+        self.overlay = None  # callable(painter, to_widget) drawing on top
+        self.note = ""
+        self.interactive_orbit = True
+        self._last = None
+        self.setMinimumSize(200, 160)
+        self.setMouseTracking(False)
+
+    def camera(self) -> render2d.Cam:
+        if self.fixed_cam is not None:
+            return self.fixed_cam
+        return render2d.Cam.orbit(self.azimuth, self.elevation, self.distance, self.target, self.fov)
+
+    def frame_rect(self) -> QRectF:
+        """Where the image plane lies in the widget (letterboxed to the shot's aspect)."""
+        w, h = self.width(), self.height()
+        if self.image_size is None:
+            return QRectF(0, 0, w, h)
+        iw, ih = self.image_size
+        s = min(w / iw, h / ih)
+        return QRectF((w - iw * s) / 2, (h - ih * s) / 2, iw * s, ih * s)
+
+    def set_content(self, head=None, locks=(), pose=None):
+        self.head, self.locks, self.pose = head, list(locks), pose
+        self.update()
+
+    def paintEvent(self, e):
+        p = QPainter(self)
+        p.fillRect(self.rect(), QColor(30, 31, 34))
+        fr = self.frame_rect()
+        if self.image_size is not None:
+            p.fillRect(fr, QColor(58, 62, 68))
+        p.save()
+        p.translate(fr.topLeft())
+        iw, ih = self.image_size or (fr.width(), fr.height())
+        p.scale(fr.width() / iw, fr.height() / ih)
+        verts = faces = None
+        if self.head is not None:
+            verts = render2d.transform(np.asarray(self.head.vertices, float), self.pose)
+            faces = np.asarray(self.head.faces)
+        render2d.draw(p, iw, ih, self.camera(), verts, faces, self.locks)
+        if self.overlay is not None:
+            self.overlay(p)
+        p.restore()
+        if self.note:
+            p.setPen(theme.TEXT_DIM)
+            p.drawText(self.rect().adjusted(10, 8, -10, -8), Qt.AlignTop | Qt.AlignLeft | Qt.TextWordWrap, self.note)
+
+    def to_image(self, pos):
+        fr = self.frame_rect()
+        iw, ih = self.image_size or (fr.width(), fr.height())
+        return (pos.x() - fr.left()) * iw / fr.width(), (pos.y() - fr.top()) * ih / fr.height()
+
+    def image_extent(self):
+        fr = self.frame_rect()
+        return self.image_size or (fr.width(), fr.height())
+
+    def mousePressEvent(self, e):
+        self._last = e.position()
+        u, v = self.to_image(e.position())
+        self.clicked.emit(u, v, e)
+
+    def mouseMoveEvent(self, e):
+        u, v = self.to_image(e.position())
+        self.dragged.emit(u, v, e)
+        if (
+            self._last is not None
+            and self.fixed_cam is None
+            and self.interactive_orbit
+            and e.buttons()
+            & (Qt.MiddleButton | (Qt.LeftButton if not e.modifiers() & Qt.ShiftModifier else Qt.NoButton))
+        ):
+            if getattr(self, "_consumed", False):
+                return
+            d = e.position() - self._last
+            self.azimuth -= d.x() * 0.4
+            self.elevation = max(-85.0, min(85.0, self.elevation + d.y() * 0.4))
+            self._last = e.position()
+            self.update()
+
+    def mouseReleaseEvent(self, e):
+        u, v = self.to_image(e.position())
+        self.released.emit(u, v, e)
+        self._last = None
+        self._consumed = False
+
+    def wheelEvent(self, e):
+        if self.fixed_cam is None:
+            self.distance = max(0.15, min(5.0, self.distance * 0.999 ** e.angleDelta().y()))
+            self.update()
+
+
+class ImageView(QWidget):
+    """One rendered frame, letterboxed."""
+
+    def __init__(self, parent=None):
+        super().__init__(parent)
+        self.image = None
+
+    def set_frame(self, arr: np.ndarray):
+        from PySide6.QtGui import QImage
+
+        arr = np.ascontiguousarray(arr)
+        h, w, c = arr.shape
+        fmt = QImage.Format_RGBA8888 if c == 4 else QImage.Format_RGB888
+        self.image = QImage(arr.data, w, h, w * c, fmt).copy()
+        self.update()
+
+    def paintEvent(self, e):
+        p = QPainter(self)
+        p.fillRect(self.rect(), QColor(30, 31, 34))
+        if self.image is None:
+            return
+        s = min(self.width() / self.image.width(), self.height() / self.image.height())
+        w, h = self.image.width() * s, self.image.height() * s
+        p.drawImage(QRectF((self.width() - w) / 2, (self.height() - h) / 2, w, h), self.image)
+
+
+class FrameViewer(QWidget):
+    """Rendered frames, or the animation / database / rest pose, with a scrubber and play."""
+
+    frame_changed = Signal(int)
+
+    def __init__(self, parent=None):
+        super().__init__(parent)
+        lay = QVBoxLayout(self)
+        lay.setContentsMargins(4, 4, 4, 4)
+        self.title = QLabel("Nothing to show yet")
+        self.title.setObjectName("dim")
+        lay.addWidget(self.title)
+        self.scene = SceneView()
+        self.scene.interactive_orbit = True
+        self.image = ImageView()
+        self.image.hide()
+        lay.addWidget(self.scene, 1)
+        lay.addWidget(self.image, 1)
+        bar = QHBoxLayout()
+        self.play = QPushButton("▶")
+        self.play.setFixedWidth(34)
+        self.play.setCheckable(True)
+        self.play.toggled.connect(self._toggle_play)
+        self.slider = QSlider(Qt.Horizontal)
+        self.slider.valueChanged.connect(self.show_frame)
+        self.label = QLabel("0 / 0")
+        self.label.setMinimumWidth(90)
+        bar.addWidget(self.play)
+        bar.addWidget(self.slider, 1)
+        bar.addWidget(self.label)
+        lay.addLayout(bar)
+        self.timer = QTimer(self)
+        self.timer.setInterval(int(1000 / FPS))
+        self.timer.timeout.connect(self._tick)
+        self.motion: Motion | None = None
+        self.frames = None
+        self.head = None
+
+    def set_data(self, outputs, order, selected):
+        nid, v = pick(outputs, order, selected, lambda v: frames_array(v) is not None)
+        self.head = find_head(outputs, order, selected)
+        if v is not None:
+            self.frames, self.motion = frames_array(v), None
+            self.title.setText(f"{nid}: {len(self.frames)} rendered frames")
+            self.scene.hide()
+            self.image.show()
+            n = len(self.frames)
+        else:
+            self.frames = None
+            self.motion = find_motion(outputs, order, selected)
+            self.image.hide()
+            self.scene.show()
+            if self.motion is None:
+                self.title.setText("Nothing to show yet: evaluate a graph with a hair model or an animation")
+                self.scene.set_content(self.head, [])
+                n = 0
+            else:
+                m = self.motion
+                what = {
+                    "Animation": "animation",
+                    "MotionDB": "motion database (all units, end to end)",
+                    "HairModel": "hair model at rest",
+                }[m.kind]
+                self.title.setText(f"{m.source}: {what} · {len(m.lock_ids)} locks · {m.n_frames} frames")
+                n = m.n_frames
+        self.slider.blockSignals(True)
+        self.slider.setRange(0, max(n - 1, 0))
+        self.slider.setValue(min(self.slider.value(), max(n - 1, 0)))
+        self.slider.blockSignals(False)
+        self.show_frame(self.slider.value())
+
+    def show_frame(self, t: int):
+        if self.frames is not None:
+            self.image.set_frame(self.frames[t])
+            n = len(self.frames)
+        elif self.motion is not None:
+            m = self.motion
+            cam = None
+            if m.camera is not None:
+                try:
+                    c = m.camera.camera(min(t, m.camera.n_frames - 1))
+                    cam = render2d.Cam(np.asarray(c.position), np.asarray(c.target), np.asarray(c.up), c.fov_deg)
+                    self.scene.image_size = (int(c.width), int(c.height))
+                except Exception:
+                    cam = None
+            self.scene.fixed_cam = cam
+            if cam is None:
+                self.scene.image_size = None
+            pose = m.head_pose[t] if m.head_pose is not None else None
+            self.scene.set_content(self.head, m.locks(t), pose)
+            n = m.n_frames
+        else:
+            n = 0
+        self.label.setText(f"{t + 1 if n else 0} / {n}  @ {FPS:.0f} fps")
+        self.frame_changed.emit(t)
+
+    def _toggle_play(self, on: bool):
+        self.play.setText("❚❚" if on else "▶")
+        self.timer.start() if on else self.timer.stop()
+
+    def _tick(self):
+        n = self.slider.maximum() + 1
+        if n > 1:
+            self.slider.setValue((self.slider.value() + 1) % n)
+
+
+class View3D(QWidget):
+    """The head and the rest strands, free orbit (drag) and zoom (wheel)."""
+
+    def __init__(self, parent=None):
+        super().__init__(parent)
+        lay = QVBoxLayout(self)
+        lay.setContentsMargins(4, 4, 4, 4)
+        self.scene = SceneView()
+        self.scene.note = ""
+        lay.addWidget(self.scene, 1)
+        hint = QLabel("drag: orbit · wheel: zoom")
+        hint.setObjectName("dim")
+        lay.addWidget(hint)
+
+    def set_data(self, outputs, order, selected):
+        head = find_head(outputs, order, selected)
+        m = find_motion(outputs, order, selected)
+        _, model = pick(outputs, order, selected, lambda v: _is(v, "HairModel"))
+        if model is not None:
+            try:
+                bnd = model_boundary(model)[None]
+            except Exception:
+                bnd = None
+            m = Motion("HairModel", model.rest_points[None], bnd, model.lock_ids, model.groups)
+        self.scene.note = "" if (head is not None or m is not None) else "No head or hair model evaluated yet."
+        self.scene.set_content(head, m.locks(0) if m is not None else [])
+
+
+def transition_curve(t: np.ndarray, c: float) -> np.ndarray:
+    """Paper Eq. 4: S(t) = 1/2 (1 + (1+c)(2t-1) / (|2t-1| + c))."""
+    x = 2.0 * t - 1.0
+    return 0.5 * (1.0 + (1.0 + c) * x / (np.abs(x) + c))
+
+
+class TransitionViewer(QWidget):
+    """S(t) for the selected transition node's c (or a c chosen here)."""
+
+    def __init__(self, parent=None):
+        super().__init__(parent)
+        lay = QVBoxLayout(self)
+        lay.setContentsMargins(4, 4, 4, 4)
+        row = QHBoxLayout()
+        self.source = QLabel("c:")
+        self.c = QDoubleSpinBox()
+        self.c.setDecimals(3)
+        self.c.setRange(1e-3, 1e3)
+        self.c.setValue(1.0)
+        self.c.setSingleStep(0.1)
+        self.c.valueChanged.connect(self.redraw)
+        row.addWidget(self.source)
+        row.addWidget(self.c)
+        row.addStretch(1)
+        lay.addLayout(row)
+        self.plot = pg.PlotWidget()
+        self.plot.setLabel("bottom", "t (normalised time in the transition)")
+        self.plot.setLabel("left", "S(t)")
+        self.plot.showGrid(x=True, y=True, alpha=0.2)
+        self.plot.setXRange(0, 1)
+        self.plot.setYRange(0, 1)
+        self.plot.addLegend(offset=(10, 10))
+        lay.addWidget(self.plot, 1)
+        self.t = np.linspace(0.0, 1.0, 201)
+        for c, col in ((0.05, "#6b6f76"), (10.0, "#50545a")):
+            self.plot.plot(
+                self.t, transition_curve(self.t, c), pen=pg.mkPen(col, width=1, style=Qt.DashLine), name=f"c = {c:g}"
+            )
+        self.curve = self.plot.plot([], [], pen=pg.mkPen("#ffa528", width=2.5), name="c")
+        self.redraw()
+
+    def set_node(self, graph, node_id):
+        n = graph.nodes.get(node_id) if node_id else None
+        if n is not None and "c" in n.params and isinstance(n.params["c"], (int, float)):
+            self.source.setText(f"{node_id}.c:")
+            self.c.blockSignals(True)
+            self.c.setValue(float(n.params["c"]))
+            self.c.blockSignals(False)
+            self.redraw()
+        else:
+            self.source.setText("c:")
+
+    def redraw(self):
+        c = self.c.value()
+        self.curve.setData(self.t, transition_curve(self.t, c))
+        self.plot.plotItem.legend.items[-1][1].setText(f"c = {c:g}")
+
+
+def _match_errors(v):
+    err = getattr(v, "errors", None)
+    if isinstance(err, np.ndarray) and err.size and np.issubdtype(err.dtype, np.number):
+        return err
+    return None
+
+
+class MatchViewer(QWidget):
+    """Match errors of every database unit for a chosen lock (paper Eq. 1)."""
+
+    def __init__(self, parent=None):
+        super().__init__(parent)
+        lay = QVBoxLayout(self)
+        lay.setContentsMargins(4, 4, 4, 4)
+        row = QHBoxLayout()
+        row.addWidget(QLabel("lock:"))
+        self.lock = QComboBox()
+        self.lock.currentIndexChanged.connect(self.redraw)
+        row.addWidget(self.lock, 1)
+        lay.addLayout(row)
+        self.note = QLabel("No match results yet (a match node's output appears here).")
+        self.note.setObjectName("dim")
+        lay.addWidget(self.note)
+        self.plot = pg.PlotWidget()
+        self.plot.setLabel("bottom", "database unit")
+        self.plot.setLabel("left", "error (rad)")
+        self.plot.showGrid(x=True, y=True, alpha=0.2)
+        lay.addWidget(self.plot, 1)
+        self.value = None
+
+    def set_data(self, outputs, order, selected):
+        _, v = pick(outputs, order, selected, lambda v: _match_errors(v) is not None)
+        self.value = v
+        self.lock.blockSignals(True)
+        cur = self.lock.currentText()
+        self.lock.clear()
+        if v is not None:
+            for lid in getattr(v, "lock_ids", ()) or ("all",):
+                self.lock.addItem(str(lid))
+            i = self.lock.findText(cur)
+            self.lock.setCurrentIndex(max(i, 0))
+        self.lock.blockSignals(False)
+        self.redraw()
+
+    def redraw(self):
+        self.plot.clear()
+        v = self.value
+        if v is None:
+            self.note.show()
+            return
+        self.note.hide()
+        err = np.asarray(_match_errors(v), float)
+        ids = list(getattr(v, "lock_ids", ()) or ())
+        k = self.lock.currentIndex()
+        # Best effort over layouts we do not know yet: a lock axis of len(lock_ids) is
+        # indexed, every other axis but the units' (the last) is reduced by its minimum.
+        if ids and len(ids) in err.shape[:-1] and k >= 0:
+            err = np.take(err, k, axis=err.shape[:-1].index(len(ids)))
+        while err.ndim > 1:
+            err = np.nanmin(err, axis=0)
+        x = np.arange(len(err))
+        self.plot.addItem(pg.BarGraphItem(x=x, height=err, width=0.8, brush="#5a9ad8"))
+        if len(err):
+            best = int(np.nanargmin(err))
+            self.plot.addItem(pg.BarGraphItem(x=[best], height=[err[best]], width=0.8, brush="#ffa528"))
+        th = getattr(v, "th", None) or getattr(v, "threshold", None)
+        if isinstance(th, (int, float)):
+            self.plot.addItem(pg.InfiniteLine(pos=float(th), angle=0, pen=pg.mkPen("#eb5046", style=Qt.DashLine)))
+
+
+def sketch_types_available() -> bool:
+    try:
+        import hairgraph.types.sketch  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+class KeyFrameViewer(QWidget):
+    """A key frame's sketch (polylines in pixels) over the projected matched strands."""
+
+    def __init__(self, parent=None):
+        super().__init__(parent)
+        lay = QVBoxLayout(self)
+        lay.setContentsMargins(4, 4, 4, 4)
+        row = QHBoxLayout()
+        row.addWidget(QLabel("key frame:"))
+        self.key = QComboBox()
+        self.key.currentIndexChanged.connect(self.redraw)
+        row.addWidget(self.key, 1)
+        lay.addLayout(row)
+        self.note = QLabel("No sketch evaluated yet.")
+        self.note.setObjectName("dim")
+        lay.addWidget(self.note)
+        self.plot = pg.PlotWidget()
+        self.plot.setAspectLocked(True)
+        self.plot.invertY(True)
+        lay.addWidget(self.plot, 1)
+        self.sketches = []
+        self.projected = None
+
+    def set_data(self, outputs, order, selected):
+        _, v = pick(
+            outputs,
+            order,
+            selected,
+            lambda v: (
+                isinstance(getattr(v, "strands", None), dict) or isinstance(getattr(v, "sketches", None), (list, tuple))
+            ),
+        )
+        self.sketches = []
+        if v is not None:
+            self.sketches = list(getattr(v, "sketches", None) or [v])
+        _, self.projected = pick(
+            outputs, order, selected, lambda v: isinstance(getattr(v, "projected", None), np.ndarray)
+        )
+        self.key.blockSignals(True)
+        self.key.clear()
+        for i, s in enumerate(self.sketches):
+            self.key.addItem(f"frame {getattr(s, 'frame', i)}")
+        self.key.blockSignals(False)
+        self.redraw()
+
+    def redraw(self):
+        self.plot.clear()
+        i = self.key.currentIndex()
+        if not self.sketches or i < 0:
+            self.note.show()
+            return
+        self.note.hide()
+        s = self.sketches[i]
+        proj = getattr(self.projected, "projected", None) if self.projected is not None else None
+        if isinstance(proj, np.ndarray) and proj.ndim >= 3:
+            arr = proj[i] if proj.ndim == 4 else proj
+            for line in arr:
+                self.plot.plot(line[:, 0], line[:, 1], pen=pg.mkPen("#5a9ad8", width=2))
+        for k, (lid, pts) in enumerate(sorted(getattr(s, "strands", {}).items())):
+            pts = np.asarray(pts, float)
+            if pts.ndim == 2 and len(pts):
+                col = theme.group_colour("", k)
+                self.plot.plot(
+                    pts[:, 0], pts[:, 1], pen=pg.mkPen(col, width=2), symbol="o", symbolSize=5, symbolBrush=col
+                )

@@ -1,0 +1,105 @@
+"""Live evaluation off the UI thread: a QThread that evaluates snapshots of the graph.
+
+Each job is ``(graph.copy(), targets, generation)``: the worker evaluates a snapshot, so
+the user keeps editing the live Graph while a job runs and no lock is needed on it; a
+MemoryCache shared by every job (and touched only by this thread) keeps unchanged nodes
+free, so a parameter edit recomputes only what is downstream of it. Evaluator events
+come back as a Qt signal (queued to the UI thread) tagged with the job's generation, so
+events of a superseded job are ignored. Cancellation sets both the Evaluator's event
+and a flag checked at every node start and progress report, which closes the window
+where ``Evaluator.evaluate`` clears its own event at the start of a job.
+"""
+
+from __future__ import annotations
+
+import queue
+import threading
+import time
+
+from PySide6.QtCore import QThread, Signal
+
+from hairgraph.cache import MemoryCache
+from hairgraph.errors import Cancelled
+from hairgraph.evaluate import Evaluator
+
+PROGRESS_INTERVAL = 0.05  # seconds between progress signals of one node (the UI needs no more)
+
+
+class EvalThread(QThread):
+    node_event = Signal(int, str, str, object)  # generation, event, node id, info
+    job_done = Signal(int, object, str)  # generation, EvalResult or None, "ok" | "cancelled" | error text
+
+    def __init__(self, parent=None, disk=None):
+        super().__init__(parent)
+        self.memory = MemoryCache()
+        self.disk = disk
+        self._jobs: queue.Queue = queue.Queue()
+        self._cancel = threading.Event()
+        self._evaluator: Evaluator | None = None
+        self._lock = threading.Lock()
+        self._current = -1
+        self._stop = False
+        self._last_progress: dict[str, float] = {}
+
+    # called from the UI thread ------------------------------------------------------
+    def submit(self, graph, targets, generation: int, out_dir=None) -> None:
+        self._jobs.put((graph, list(targets), generation, out_dir))
+
+    def cancel(self) -> None:
+        with self._lock:
+            self._cancel.set()
+            if self._evaluator is not None:
+                self._evaluator.cancel()
+
+    def busy(self) -> bool:
+        return self._current >= 0
+
+    def stop(self) -> None:
+        self._stop = True
+        self.cancel()
+        self._jobs.put(None)
+        self.wait(5000)
+
+    # the worker thread ----------------------------------------------------------------
+    def run(self):
+        while not self._stop:
+            job = self._jobs.get()
+            # Only the newest job matters: an older one was superseded by later edits.
+            while not self._jobs.empty():
+                nxt = self._jobs.get()
+                job = nxt if nxt is not None else None
+                if job is None:
+                    break
+            if job is None or self._stop:
+                break
+            graph, targets, gen, out_dir = job
+            with self._lock:
+                self._cancel.clear()
+                ev = Evaluator(graph, memory=self.memory, disk=self.disk, out_dir=out_dir)
+                self._evaluator = ev
+                self._current = gen
+            ev.subscribe(lambda event, info, gen=gen: self._relay(gen, event, info))
+            try:
+                result = ev.evaluate(targets)
+                status = "ok"
+            except Cancelled:
+                result, status = None, "cancelled"
+            except Exception as e:  # a bad target list or an engine bug: report, keep running
+                result, status = None, f"{type(e).__name__}: {e}"
+            finally:
+                ev.close()
+                with self._lock:
+                    self._evaluator = None
+                    self._current = -1
+            self.job_done.emit(gen, result, status)
+
+    def _relay(self, gen: int, event: str, info: dict) -> None:
+        if self._cancel.is_set() and event in ("node_started", "node_progress"):
+            raise Cancelled("cancelled")
+        nid = info.get("node", "")
+        if event == "node_progress":
+            now = time.monotonic()
+            if now - self._last_progress.get(nid, 0.0) < PROGRESS_INTERVAL and info.get("fraction", 0) < 1.0:
+                return
+            self._last_progress[nid] = now
+        self.node_event.emit(gen, event, nid, dict(info))

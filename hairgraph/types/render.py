@@ -1,0 +1,76 @@
+"""Wire types of the toon render stage: the locks' thickness meshes and rendered frames.
+
+``ThicknessMeshes`` is what ``render.thickness`` builds from an ``Animation``: one
+closed triangle mesh per lock per frame, all sharing one topology, so a whole shot is
+a few dense arrays rather than thousands of trimesh objects. ``Frames`` is what
+``render.toon`` draws: each distinct drawing once, plus the mapping from shot frame to
+drawing, so a shot "on twos" holds half the images and the exporters still write
+every frame.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..data import wire
+
+
+@wire
+class ThicknessMeshes:
+    """T frames of K closed lock meshes with one shared topology, world space.
+
+    vertices: (T, K, V, 3) float32, metres, world space; per lock V = R * M + 2:
+        R rings of M vertices (ring r, vertex m at index r * M + m), then the root
+        cap's centre (index R * M) and the tip apex (index R * M + 1)
+    normals: (T, K, V, 3) float32, unit outward smooth vertex normals
+    faces: (F, 3) int32, F = 2 * M * R, the same for every lock and frame,
+        counter-clockwise seen from outside (a closed, consistently wound mesh)
+    lock_ids: K lock ids; groups: K group names (the Animation's)
+    """
+
+    vertices: np.ndarray
+    normals: np.ndarray
+    faces: np.ndarray
+    lock_ids: tuple
+    groups: tuple
+
+    @property
+    def n_frames(self) -> int:
+        return int(self.vertices.shape[0])
+
+    @property
+    def n_locks(self) -> int:
+        return int(self.vertices.shape[1])
+
+    def to_trimesh(self, frame: int, lock: int):
+        """One lock's mesh at one frame as a ``trimesh.Trimesh`` (not processed)."""
+        import trimesh
+
+        return trimesh.Trimesh(self.vertices[frame, lock], self.faces, process=False)
+
+
+@wire
+class Frames:
+    """A rendered shot: each distinct drawing once, and which drawing each frame shows.
+
+    images: (D, H, W, 3) uint8, sRGB, row 0 at the top, the distinct drawings in order
+    frame_image: (T,) int32, index into ``images`` of the image frame t shows
+    fps: frames per second of the shot
+    """
+
+    images: np.ndarray
+    frame_image: np.ndarray
+    fps: float = 24.0
+
+    @property
+    def n_frames(self) -> int:
+        return int(self.frame_image.shape[0])
+
+    @property
+    def size(self) -> tuple[int, int]:
+        """(width, height) in pixels."""
+        return int(self.images.shape[2]), int(self.images.shape[1])
+
+    def frame(self, t: int) -> np.ndarray:
+        """(H, W, 3) uint8, the image frame ``t`` shows."""
+        return self.images[int(self.frame_image[t])]
