@@ -1,0 +1,252 @@
+"""Hard to break: fuzzed files, SIGKILL in the middle of saves and cache writes, shared caches."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+
+import numpy as np
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from hairgraph import HairgraphError
+from hairgraph.fileformat import graph_from_document, parse_json_document
+from hairgraph.presets import add_preset
+from hairgraph.registry import Registry
+from tests.conftest import ROOT, cli_env
+from tests.support import counting_pack
+
+
+def _registry():
+    r = Registry()
+    for c in counting_pack.node_classes():
+        r.register(c)
+    return r
+
+
+VALID = {
+    "format": "hgraph",
+    "version": 1,
+    "nodes": {
+        "s": {"type": "test.source", "type_version": 1, "params": {"value": 2.0}},
+        "a": {"type": "test.add", "params": {"k": 1.0}},
+        "w": {"type": "test.write", "params": {"file": "r.txt"}},
+    },
+    "edges": [["s", "out", "a", "a"], ["a", "out", "w", "a"]],
+    "ui": {},
+}
+
+json_values = st.recursive(
+    st.none() | st.booleans() | st.integers() | st.floats(allow_nan=True, allow_infinity=True) | st.text(max_size=20),
+    lambda inner: st.lists(inner, max_size=4) | st.dictionaries(st.text(max_size=8), inner, max_size=4),
+    max_leaves=20,
+)
+
+
+def _mutate(doc, path, value):
+    """Replace the value at ``path`` (a list of keys/indices, followed as far as it goes)."""
+    doc = json.loads(json.dumps(doc))
+    cur = doc
+    for i, key in enumerate(path):
+        if isinstance(cur, dict) and cur:
+            k = sorted(cur)[key % len(cur)]
+            if i == len(path) - 1 or not isinstance(cur[k], (dict, list)):
+                cur[k] = value
+                return doc
+            cur = cur[k]
+        elif isinstance(cur, list) and cur:
+            j = key % len(cur)
+            if i == len(path) - 1 or not isinstance(cur[j], (dict, list)):
+                cur[j] = value
+                return doc
+            cur = cur[j]
+        else:
+            return doc
+    return doc
+
+
+@settings(max_examples=1500, deadline=2000, suppress_health_check=[HealthCheck.too_slow])
+@given(path=st.lists(st.integers(min_value=0, max_value=50), min_size=1, max_size=5), value=json_values)
+def test_mutated_graph_documents_load_or_fail_with_our_error(path, value):
+    reg = _registry()
+    doc = _mutate(VALID, path, value)
+    try:
+        g = graph_from_document(doc, "fuzz.hgraph", reg)
+    except HairgraphError:
+        return
+    assert set(g.nodes) <= set(doc["nodes"])
+
+
+@settings(max_examples=1500, deadline=2000)
+@given(data=st.binary(max_size=400) | st.text(max_size=400).map(str.encode))
+def test_random_bytes_parse_or_fail_with_our_error(data):
+    try:
+        parse_json_document(data, "fuzz.hgraph")
+    except HairgraphError:
+        pass
+
+
+@settings(max_examples=500, deadline=2000)
+@given(data=st.binary(max_size=300))
+def test_byte_flips_of_a_valid_file_fail_cleanly(data):
+    blob = bytearray(json.dumps(VALID).encode())
+    for i, b in enumerate(data[:20]):
+        blob[(i * 7919 + b) % len(blob)] = b
+    try:
+        graph_from_document(parse_json_document(bytes(blob), "f.hgraph"), "f.hgraph", _registry())
+    except HairgraphError:
+        pass
+
+
+PRESET = {
+    "format": "hgpreset",
+    "version": 1,
+    "kind": "subgraph",
+    "name": "p",
+    "type_id": "preset.p",
+    "nodes": {"x": {"type": "test.add"}},
+    "edges": [],
+    "inputs": {"a": ["x", "a"]},
+    "outputs": {"y": ["x", "out"]},
+    "params": {"k": ["x", "k"]},
+}
+
+
+@settings(max_examples=800, deadline=2000)
+@given(path=st.lists(st.integers(min_value=0, max_value=50), min_size=1, max_size=4), value=json_values)
+def test_mutated_presets_load_or_fail_with_our_error(path, value):
+    try:
+        add_preset(_registry(), _mutate(PRESET, path, value), "fuzz.hgpreset")
+    except HairgraphError:
+        pass
+
+
+def test_fuzzing_wrote_nothing(tmp_path):
+    # the loaders are pure: no file appears anywhere we can see after a burst of hostile input
+    before = set(os.listdir(tmp_path))
+    for i in range(200):
+        try:
+            graph_from_document(_mutate(VALID, [i % 4, i], "../../x" if i % 2 else None), "f", _registry())
+        except HairgraphError:
+            pass
+    assert set(os.listdir(tmp_path)) == before
+
+
+SAVER = textwrap.dedent(
+    """
+    import sys
+    from hairgraph.fileformat import save
+    from hairgraph.graph import Graph
+    from hairgraph.registry import Registry
+    from tests.support import counting_pack
+    r = Registry()
+    for c in counting_pack.node_classes():
+        r.register(c)
+    g = Graph(r)
+    for i in range(400):
+        g.add("test.source", f"n{i}", value=0.0)
+    i = 0
+    print("ready", flush=True)
+    while True:
+        i += 1
+        for n in range(400):
+            g.set(f"n{n}.value", float(i))
+        save(g, sys.argv[1])
+    """
+)
+
+
+def _kill_repeatedly(script, args, rounds, check):
+    for r in range(rounds):
+        p = subprocess.Popen(
+            [sys.executable, "-c", script, *args], cwd=ROOT, env=cli_env(), stdout=subprocess.PIPE, text=True
+        )
+        assert p.stdout.readline().strip() == "ready"
+        time.sleep(0.05 + 0.37 * ((r * 7) % 11) / 11)
+        p.send_signal(signal.SIGKILL)
+        p.wait()
+        check()
+
+
+def test_sigkill_while_saving_leaves_a_whole_file(tmp_path):
+    target = tmp_path / "g.hgraph"
+
+    def check():
+        if target.exists():
+            doc = json.loads(target.read_text())
+            values = {n["params"]["value"] for n in doc["nodes"].values()}
+            assert len(values) == 1 and len(doc["nodes"]) == 400  # one whole save, never a mix
+
+    _kill_repeatedly(SAVER, [str(target)], 12, check)
+    assert target.exists()
+
+
+CACHER = textwrap.dedent(
+    """
+    import sys
+    import numpy as np
+    from hairgraph.cache import DiskCache
+    d = DiskCache(sys.argv[1])
+    print("ready", flush=True)
+    i = 0
+    while True:
+        i += 1
+        key = f"{i % 50:064x}"
+        d.put(key, {"v": np.full(20000, float(i % 50))})
+    """
+)
+
+
+def test_sigkill_while_writing_the_cache_never_returns_a_bad_entry(tmp_path):
+    from hairgraph.cache import DiskCache
+
+    root = tmp_path / "cache"
+
+    def check():
+        d = DiskCache(root)
+        for i in range(50):
+            v = d.get(f"{i:064x}")
+            assert v is None or np.array_equal(v["v"], np.full(20000, float(i)))
+
+    _kill_repeatedly(CACHER, [str(root)], 10, check)
+    assert any(DiskCache(root).get(f"{i:064x}") is not None for i in range(50))
+
+
+def test_two_runs_sharing_one_cache_both_finish(tmp_path):
+    g = tmp_path / "g.hgraph"
+    doc = json.loads(json.dumps(VALID))
+    doc["nodes"]["arr"] = {"type": "test.array", "params": {"n": 200000}}
+    doc["nodes"]["sum"] = {"type": "test.sum"}
+    doc["edges"] += [["a", "out", "arr", "x"], ["arr", "out", "sum", "arr"]]
+    g.write_text(json.dumps(doc))
+    env = cli_env(tmp_path, HAIRGRAPH_CACHE_DIR=str(tmp_path / "shared"))
+    procs = [
+        subprocess.Popen(
+            [
+                sys.executable,
+                "-m",
+                "hairgraph.cli",
+                "run",
+                str(g),
+                "--out",
+                str(tmp_path / f"out{i}"),
+                "--json",
+                "--quiet",
+            ],
+            cwd=tmp_path,
+            env=env,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        for i in range(2)
+    ]
+    outs = [p.communicate(timeout=120) for p in procs]
+    assert [p.returncode for p in procs] == [0, 0], outs
+    for i in range(2):
+        assert (tmp_path / f"out{i}" / "r.txt").read_text() == "3.0"
