@@ -109,3 +109,22 @@ def test_bad_presets_are_refused_with_the_file_named(registry, tmp_path, over, m
     with pytest.raises(InputError, match=match) as e:
         registry.load_presets(tmp_path)
     assert "bad.hgpreset" in str(e.value)
+
+
+def test_shipped_presets_load_and_a_graph_can_use_them(tmp_path):
+    from hairgraph.fileformat import graph_registry_for
+    from hairgraph.registry import default_registry
+    from tests.conftest import ROOT
+
+    reg = graph_registry_for(ROOT / "graphs" / "any.hgraph", default_registry())
+    assert "soft_hair" in reg.param_presets["hair.build_strands"]
+    nt = reg.get("preset.character_hair")
+    assert set(nt.outputs) == {"model", "head"} and nt.params["links"].default == 16
+    g = Graph(reg)
+    g.add("preset.character_hair", "hair", links=4)
+    model = g.evaluate("hair.model")
+    assert model.n_links == 4 and model.n_locks >= 20
+    g2 = Graph(reg)
+    g2.add("hair.build_strands", "strands")
+    g2.apply_preset("strands", "soft_hair")
+    assert g2.get("strands.stiffness") == 0.012
