@@ -98,8 +98,6 @@ def cmd_run(args) -> int:
     from .evaluate import Evaluator
     from .fileformat import load
 
-    if args.scheduler or args.workers:
-        raise InputError("distributed execution (--scheduler/--workers) is not available in this version")
     g = load(args.file)
     for expr in args.set or []:
         ref, value = _parse_set(expr)
@@ -116,10 +114,23 @@ def cmd_run(args) -> int:
     except OSError as e:
         raise InputError(f"cannot create the output folder: {e.strerror or e}", file=str(out)) from None
     disk = None if args.no_cache else DiskCache(args.cache)
-    ev = Evaluator(g, disk=disk, out_dir=out)
+    executor = None
+    if args.scheduler or args.workers:
+        from .distributed import DaskExecutor
+
+        if args.workers is not None and args.workers < 1:
+            raise InputError("--workers must be at least 1")
+        executor = DaskExecutor(address=args.scheduler, n_workers=args.workers)
+        if not args.quiet:
+            sys.stderr.write(f"hairgraph: running chunks on {executor.describe()}\n")
+    ev = Evaluator(g, disk=disk, out_dir=out, executor=executor)
     ev.subscribe(ProgressPrinter(quiet=args.quiet))
     t0 = time.perf_counter()
-    res = ev.evaluate()
+    try:
+        res = ev.evaluate()
+    finally:
+        if executor is not None:
+            executor.close()
     wall = time.perf_counter() - t0
     report = {
         "graph": str(args.file),
@@ -206,8 +217,8 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--cache", metavar="DIR", default=None, help="disk cache folder (default: the user cache dir)")
     c.add_argument("--no-cache", action="store_true", help="use no disk cache")
     s = r.add_mutually_exclusive_group()
-    s.add_argument("--scheduler", metavar="ADDRESS", help="a Dask scheduler (not available yet)")
-    s.add_argument("--workers", type=int, metavar="N", help="a local Dask cluster (not available yet)")
+    s.add_argument("--scheduler", metavar="ADDRESS", help="run chunks of work on this Dask scheduler (tcp://host:8786)")
+    s.add_argument("--workers", type=int, metavar="N", help="run chunks of work on a local Dask cluster of N workers")
     r.add_argument("--json", action="store_true", help="print the report as JSON on stdout")
     r.add_argument("--quiet", action="store_true", help="no progress on stderr")
     r.set_defaults(fn=cmd_run)

@@ -29,6 +29,9 @@ class EvalContext:
         cancel_event: threading.Event | None = None,
         on_progress: Callable[[str, float, str], None] | None = None,
         on_warning: Callable[[str, str], None] | None = None,
+        executor=None,
+        disk=None,
+        node_key: str = "",
     ):
         self.node_id = node_id
         self.base_dir = Path(base_dir) if base_dir else Path.cwd()
@@ -37,6 +40,9 @@ class EvalContext:
         self._on_progress = on_progress
         self._on_warning = on_warning
         self.warnings: list[str] = []
+        self._executor = executor
+        self._disk = disk
+        self.node_key = node_key
 
     # progress and cancellation -------------------------------------------------
     def progress(self, fraction: float, message: str = "") -> None:
@@ -57,6 +63,28 @@ class EvalContext:
         self.warnings.append(message)
         if self._on_warning is not None:
             self._on_warning(self.node_id, message)
+
+    # chunked work -------------------------------------------------------------------
+    def map(self, fn: Callable, items, *, label: str = "chunks", message: str = "") -> list:
+        """``[fn(item) for item in items]``, run where the evaluation's executor says (here,
+        or as tasks on a Dask cluster), with progress as chunks finish. ``fn`` must be a
+        module-level function of plain data: each chunk gives the same bits anywhere."""
+        from .distributed import LocalExecutor, chunk_keys
+
+        items = list(items)
+        executor = self._executor or LocalExecutor()
+        keys = chunk_keys(self.node_key or self.node_id, label, len(items))
+        done = [0]
+        where = executor.describe()
+
+        def on_done(i, n):
+            done[0] += 1
+            self.progress(done[0] / n, f"{message + ': ' if message else ''}{label} {done[0]}/{n} ({where})")
+
+        # Locally the node's whole output is cached anyway; chunks are cached where they are
+        # the unit of work that other machines and later runs can reuse.
+        disk = self._disk if executor.name != "local" else None
+        return executor.map(fn, items, keys=keys, disk=disk, on_done=on_done, cancelled=lambda: self.cancelled)
 
     # files ---------------------------------------------------------------------
     def resolve_input(self, path: str) -> Path:

@@ -107,11 +107,13 @@ class Evaluator:
         disk: DiskCache | None | bool = None,
         out_dir: str | Path | None = None,
         base_dir: str | Path | None = None,
+        executor=None,
     ):
         self.graph = graph
         self.memory = memory if memory is not None else MemoryCache()
         self.disk = None if disk in (None, False) else disk
         self.out_dir = Path(out_dir) if out_dir else None
+        self.executor = executor  # None: chunks run here (see hairgraph.distributed)
         self._base_dir = Path(base_dir) if base_dir else None
         self._keys: dict[str, str] = {}
         self._fingerprints: dict[str, Any] = {}
@@ -309,6 +311,9 @@ class Evaluator:
             cancel_event=self.cancel_event,
             on_progress=lambda node, f, msg: self._emit("node_progress", node=node, fraction=f, message=msg),
             on_warning=lambda node, msg: self._emit("node_warning", node=node, message=msg),
+            executor=self.executor,
+            disk=self.disk,
+            node_key=key,
         )
         ctx.check_cancelled()
         self._emit("node_started", node=nid)

@@ -9,7 +9,7 @@ import numpy as np
 from hairgraph import In, NodeInputError, Out, Param, node
 from hairgraph.types import HairModel, ImpulseDesigns, MotionDB
 
-from ._chain_model import check_stability
+from ._chain_model import SimResult, check_stability
 from ._database import batch_drive, batch_model, cut_units, estimate_bytes, unit_starts
 
 FPS = 24.0
@@ -48,9 +48,12 @@ class SimBatch:
     substep = Param(1 / 1200, min=1e-5, max=1 / 240, scale="log", unit="s", doc="integration step")
     precision = Param("float32", choices=("float32", "float64"), doc="simulation precision (OpenCL)")
     backend = Param("auto", choices=("auto", "opencl", "numpy"), doc="auto: OpenCL when a device exists")
+    chunk_designs = Param(32, min=1, max=100_000, doc="designs per chunk of work (a task on a cluster)")
     db = Out(MotionDB, doc="S units x F frames x K locks")
 
-    def compute(self, model, impulses, *, duration, frames_per_unit, unit_stride, substep, precision, backend, ctx):
+    def compute(
+        self, model, impulses, *, duration, frames_per_unit, unit_stride, substep, precision, backend, chunk_designs, ctx
+    ):
         steps = max(1, round(1.0 / (FPS * substep)))
         dt = 1.0 / (FPS * steps)
         n_frames = int(round(duration * FPS))
@@ -73,7 +76,6 @@ class SimBatch:
         except ValueError as e:
             raise NodeInputError(f"cannot integrate this hair model stably at substep {dt:.3g} s: {e}") from None
         drive = batch_drive(impulses, model)
-        omega0 = np.zeros((D * K, L, 3))
 
         use = backend
         if backend in ("auto", "opencl"):
@@ -87,24 +89,24 @@ class SimBatch:
                 ctx.warn("no OpenCL device found: using the numpy reference simulation (much slower)")
                 use = "numpy"
 
-        def progress(f):
-            ctx.progress(f, f"{D * K} chains, {n_frames} frames ({use})")
-
-        kwargs = {"dt": dt, "steps_per_frame": steps, "n_frames": n_frames, "progress": progress}
-        try:
-            with np.errstate(over="ignore", invalid="ignore"):  # divergence is reported below, not warned
-                if use == "opencl":
-                    from ._aba_opencl import simulate_opencl
-
-                    sim = simulate_opencl(chains, drive, q0, omega0, precision=precision, **kwargs)
-                    ran = precision
-                else:
-                    from ._aba_reference import simulate_reference
-
-                    sim = simulate_reference(chains, drive, q0, omega0, **kwargs)
-                    ran = "float64"
-        except ValueError as e:
-            raise NodeInputError(f"simulation failed: {e}") from None
+        n_chunks = max(1, math.ceil(D / chunk_designs))
+        bounds = np.linspace(0, D, n_chunks + 1).round().astype(int)
+        chunks = [
+            {
+                "model": chains.subset(np.arange(a * K, b * K)),
+                "drive": drive.subset(np.arange(a * K, b * K)),
+                "q0": q0[a * K : b * K],
+                "dt": dt,
+                "steps": steps,
+                "n_frames": n_frames,
+                "backend": use,
+                "precision": precision,
+            }
+            for a, b in zip(bounds[:-1], bounds[1:])
+        ]
+        parts = ctx.map(simulate_chunk, chunks, label="designs", message=f"{D * K} chains, {n_frames} frames ({use})")
+        sim = SimResult(**{k: np.concatenate([p[k] for p in parts]) for k in ("points", "velocities", "boundary", "head_pose")})
+        ran = precision if use == "opencl" else "float64"
         if not (np.all(np.isfinite(sim.points)) and np.all(np.isfinite(sim.velocities))):
             raise NodeInputError("the simulation produced non-finite positions: a design's forces are too strong")
         db = cut_units(
@@ -131,3 +133,30 @@ def _refuse_extreme_forces(impulses: ImpulseDesigns, model: HairModel) -> None:
             f"design {impulses.names[d]!r} pushes a link with {worst[d]:.3g} N, {worst[d] / weight:.0f} times its "
             f"weight; at most {MAX_FORCE_OVER_WEIGHT:.0f} times can be simulated"
         )
+
+
+def simulate_chunk(chunk: dict) -> dict:
+    """One chunk of designs, simulated (module-level so a Dask worker can run it).
+
+    chunk: model (ChainBatch), drive (ChainDrive), q0 (C, L, 4) float64, dt, steps,
+        n_frames, backend ("opencl" | "numpy"), precision
+    returns: points, velocities (C, N, L+1, 3), boundary (C, N, L+1, 2, 3), head_pose
+        (C, N, 4, 4), float64 arrays; the same bits whichever process runs it
+    """
+    model, drive, q0 = chunk["model"], chunk["drive"], chunk["q0"]
+    kwargs = {"dt": chunk["dt"], "steps_per_frame": chunk["steps"], "n_frames": chunk["n_frames"]}
+    omega0 = np.zeros(q0.shape[:-1] + (3,))
+    try:
+        with np.errstate(over="ignore", invalid="ignore"):  # divergence is reported, not warned
+            if chunk["backend"] == "opencl":
+                from ._aba_opencl import simulate_opencl
+
+                sim = simulate_opencl(model, drive, q0, omega0, precision=chunk["precision"], **kwargs)
+            else:
+                from ._aba_reference import simulate_reference
+
+                sim = simulate_reference(model, drive, q0, omega0, **kwargs)
+    except ValueError as e:
+        raise NodeInputError(f"simulation failed: {e}") from None
+    boundary = sim.boundary if sim.boundary is not None else np.repeat(sim.points[:, :, :, None], 2, axis=3)
+    return {"points": sim.points, "velocities": sim.velocities, "boundary": boundary, "head_pose": sim.head_pose}

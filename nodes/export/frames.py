@@ -1,0 +1,47 @@
+"""The ``export.frames`` node: the shot as a numbered PNG sequence under the output folder."""
+
+from __future__ import annotations
+
+import io
+
+import numpy as np
+
+from hairgraph import In, Out, Param, node
+from hairgraph.types.render import Frames
+
+from ._atomic import numbered, write_bytes
+
+
+def png_bytes(image: np.ndarray, compress_level: int = 3) -> bytes:
+    """(H, W, 3) uint8 -> PNG file bytes."""
+    from PIL import Image
+
+    buf = io.BytesIO()
+    Image.fromarray(np.ascontiguousarray(image)).save(buf, format="PNG", compress_level=compress_level)
+    return buf.getvalue()
+
+
+@node("export.frames", version=1, category="Export", side_effect=True)
+class ExportFrames:
+    """Write every frame of the shot as a PNG file (held drawings are encoded once).
+
+    File names come from ``pattern`` with the frame number, counting from
+    ``first_number``; each file is written to a temporary name and renamed into place.
+    """
+
+    frames = In(Frames, doc="the rendered shot")
+    pattern = Param("frames/frame_%04d.png", kind="outpath", doc="file name per frame, relative to --out")
+    first_number = Param(1, min=0, max=10_000_000, doc="the number in the first file's name")
+    files = Out(list, doc="the files written, relative to --out")
+
+    def compute(self, frames: Frames, *, pattern: str, first_number: int, ctx) -> dict:
+        names = [numbered(pattern, first_number + t) for t in range(frames.n_frames)]
+        encoded: dict[int, bytes] = {}
+        for t, name in enumerate(names):
+            ctx.progress(t / max(len(names), 1), name)
+            i = int(frames.frame_image[t])
+            if i not in encoded:
+                encoded = {i: png_bytes(frames.images[i])}  # held frames repeat the last image
+            write_bytes(ctx.output_path(name), encoded[i])
+        ctx.progress(1.0)
+        return {"files": names}

@@ -1,0 +1,155 @@
+"""The ``export.svg`` node: per frame, the cel line art of the locks as SVG paths.
+
+Each lock is one closed path, its id the lock id: the left boundary root to tip, the
+right boundary back from the tip, both as Catmull-Rom curves turned into cubic
+Beziers (the tip stays a point), projected through the shot's camera, filled with the
+hair colour and stroked black. Locks are painted far to near, so overlaps read as in
+the render; with the head given, its silhouette (a path with id ``head``) is painted
+at its depth and hides the locks behind it. For 2D compositing over or under the frames.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from hairgraph import In, NodeInputError, Out, Param, node
+from hairgraph.types import Animation, HeadMesh
+from hairgraph_nodes.render._toon import Z_NEAR, look_at, project
+
+from ._atomic import numbered, write_bytes
+
+
+def _hex(rgb) -> str:
+    c = np.clip(np.round(np.asarray(rgb, dtype=np.float64) * 255.0), 0, 255).astype(int)
+    return "#{:02x}{:02x}{:02x}".format(*c)
+
+
+def _bezier(uv: np.ndarray) -> str:
+    """(N, 2) points -> SVG cubic segments ('C ...') of the uniform Catmull-Rom curve
+    through them, from the first point (not included) to the last."""
+    p = np.concatenate([2 * uv[:1] - uv[1:2], uv, 2 * uv[-1:] - uv[-2:-1]])  # end tangents by reflection
+    c1 = p[1:-2] + (p[2:-1] - p[:-3]) / 6.0
+    c2 = p[2:-1] - (p[3:] - p[1:-2]) / 6.0
+    return " ".join(
+        f"C{a[0]:.2f},{a[1]:.2f} {b[0]:.2f},{b[1]:.2f} {e[0]:.2f},{e[1]:.2f}" for a, b, e in zip(c1, c2, p[2:-1])
+    )
+
+
+def head_outline(head_world: np.ndarray, pose: np.ndarray, fov_deg: float, width: int, height: int):
+    """(V, 3) posed head vertices -> (depth, d): the head's projected silhouette (its
+    convex hull, a close fit for a head) as path data, and its centre's depth; None when
+    part of it is behind the camera."""
+    from scipy.spatial import ConvexHull
+
+    uv, depth = project(head_world, pose, fov_deg, width, height)
+    if depth.min() <= Z_NEAR:
+        return None
+    hull = uv[ConvexHull(uv).vertices]
+    d = "M" + " L".join(f"{u:.2f},{v:.2f}" for u, v in hull) + " Z"
+    return float(project(head_world.mean(axis=0), pose, fov_deg, width, height)[1]), d
+
+
+def lock_paths(boundary: np.ndarray, pose: np.ndarray, fov_deg: float, width: int, height: int, head=None):
+    """One frame's lock outlines as SVG path data, far to near.
+
+    boundary: (K, N, 2, 3) float world; head: (V, 3) float posed head vertices or None
+    returns [(k, d)] for the locks wholly in front of the camera, k the lock index (-1:
+    the head's silhouette, painted at its centre's depth), d the path's ``d`` (pixels, v down)
+    """
+    uv, depth = project(boundary, pose, fov_deg, width, height)  # (K, N, 2, 2), (K, N, 2)
+    keys = list(depth.mean(axis=(1, 2)))
+    outline = head_outline(head, pose, fov_deg, width, height) if head is not None else None
+    if outline is not None:
+        keys.append(outline[0])
+    order = np.argsort(-np.asarray(keys), kind="stable")
+    out = []
+    for k in order:
+        if k == len(depth):
+            out.append((-1, outline[1]))
+            continue
+        if depth[k].min() <= Z_NEAR:
+            continue
+        left, right = uv[k, :, 0], uv[k, ::-1, 1]
+        d = f"M{left[0, 0]:.2f},{left[0, 1]:.2f} {_bezier(left)} L{right[0, 0]:.2f},{right[0, 1]:.2f} {_bezier(right)} Z"
+        out.append((int(k), d))
+    return out
+
+
+def svg_document(
+    paths, lock_ids, width: int, height: int, fill: str, stroke: str, stroke_width: float, head_fill: str = "#ffe0c7"
+) -> bytes:
+    from xml.sax.saxutils import quoteattr
+
+    lines = [
+        '<?xml version="1.0" encoding="UTF-8"?>',
+        f'<svg xmlns="http://www.w3.org/2000/svg" width="{width}" height="{height}" viewBox="0 0 {width} {height}">',
+        f'<g id="hair" fill="{fill}" stroke="{stroke}" stroke-width="{stroke_width:g}" stroke-linejoin="round">',
+    ]
+    for k, d in paths:
+        if k < 0:
+            lines.append(f'<path id="head" fill="{head_fill}" d={quoteattr(d)}/>')
+        else:
+            lines.append(f"<path id={quoteattr(str(lock_ids[k]))} d={quoteattr(d)}/>")
+    lines += ["</g>", "</svg>", ""]
+    return "\n".join(lines).encode("utf-8")
+
+
+@node("export.svg", version=1, category="Export", side_effect=True)
+class ExportSvg:
+    """Write each frame's cel line art of the locks as an SVG file (one path per lock).
+
+    The camera is the Animation's per-frame camera over a ``width`` x ``height`` page
+    (vertical field of view kept, as render.toon does); a held frame repeats its drawing.
+    """
+
+    animation = In(Animation, doc="the shot")
+    head = In(HeadMesh, optional=True, doc="the head: its silhouette hides the locks behind it")
+    pattern = Param("svg/frame_%04d.svg", kind="outpath", doc="file name per frame, relative to --out")
+    first_number = Param(1, min=0, max=10_000_000, doc="the number in the first file's name")
+    width = Param(1280, min=16, max=8192, unit="px", doc="page width")
+    height = Param(720, min=16, max=8192, unit="px", doc="page height")
+    fill = Param([0.55, 0.33, 0.22], kind="color", size=3, min=0.0, max=1.0, doc="lock fill")
+    stroke = Param([0.0, 0.0, 0.0], kind="color", size=3, min=0.0, max=1.0, doc="line colour")
+    stroke_width = Param(2.0, min=0.0, max=50.0, unit="px", doc="line width")
+    head_fill = Param([1.0, 0.88, 0.78], kind="color", size=3, min=0.0, max=1.0, doc="the head silhouette's fill")
+    files = Out(list, doc="the files written, relative to --out")
+
+    def compute(
+        self,
+        animation: Animation,
+        head: HeadMesh | None = None,
+        *,
+        pattern,
+        first_number,
+        width,
+        height,
+        fill,
+        stroke,
+        stroke_width,
+        head_fill,
+        ctx,
+    ):
+        t_n = animation.n_frames
+        cams = animation.camera
+        if cams.n_frames != t_n:
+            raise NodeInputError(f"the camera track has {cams.n_frames} frames, the animation {t_n}")
+        b = np.asarray(animation.boundary, dtype=np.float64)
+        names = [numbered(pattern, first_number + t) for t in range(t_n)]
+        doc, last = b"", None
+        for t, name in enumerate(names):
+            ctx.progress(t / max(t_n, 1), name)
+            d = int(animation.drawing[t])
+            if d != last:
+                pose = look_at(cams.positions[d], cams.targets[d], cams.ups[d])
+                posed = None
+                if head is not None:
+                    hp = np.asarray(animation.head_pose[d], dtype=np.float64)
+                    posed = np.asarray(head.vertices, dtype=np.float64) @ hp[:3, :3].T + hp[:3, 3]
+                paths = lock_paths(b[d], pose, float(cams.fov_deg[d]), width, height, posed)
+                doc = svg_document(
+                    paths, animation.lock_ids, width, height, _hex(fill), _hex(stroke), stroke_width, _hex(head_fill)
+                )
+                last = d
+            write_bytes(ctx.output_path(name), doc)
+        ctx.progress(1.0)
+        return {"files": names}

@@ -1,0 +1,128 @@
+"""The ``export.video`` node: the shot as an MP4 (H.264 through imageio-ffmpeg) and a GIF."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from hairgraph import In, NodeInputError, Out, Param, node
+from hairgraph.types.render import Frames
+
+from ._atomic import atomic_path
+
+
+def encode_mp4(path, frames: Frames, fps: float, quality: float) -> None:
+    """Encode every frame (H.264, yuv420p, for any player) to ``path``."""
+    import imageio.v2 as iio2
+
+    w, h = frames.size
+    # yuv420p needs even sizes: pad the last row / column rather than rescale.
+    pad = ((0, h % 2), (0, w % 2), (0, 0))
+    writer = iio2.get_writer(
+        str(path),
+        format="FFMPEG",
+        fps=fps,
+        codec="libx264",
+        quality=quality,
+        pixelformat="yuv420p",
+        macro_block_size=1,
+        ffmpeg_log_level="error",
+        output_params=["-preset", "veryfast"],
+    )
+    try:
+        for t in range(frames.n_frames):
+            img = frames.frame(t)
+            writer.append_data(np.pad(img, pad, mode="edge") if any(p[1] for p in pad[:2]) else img)
+    finally:
+        writer.close()
+
+
+def gif_images(frames: Frames, width: int) -> list:
+    """The distinct drawings as palette images sharing one palette (no flicker from
+    per-frame palettes), scaled to ``width`` pixels (0: full size)."""
+    from PIL import Image
+
+    w, h = frames.size
+    size = (w, h) if not width or width >= w else (int(width), max(1, round(h * width / w)))
+    rgb = [Image.fromarray(np.ascontiguousarray(im)) for im in frames.images]
+    if size != (w, h):
+        rgb = [im.resize(size, Image.Resampling.LANCZOS) for im in rgb]
+    # One palette from a strip of up to 8 drawings across the shot.
+    pick = np.unique(np.linspace(0, len(rgb) - 1, min(8, len(rgb))).round().astype(int))
+    strip = Image.new("RGB", (size[0], size[1] * len(pick)))
+    for j, i in enumerate(pick):
+        strip.paste(rgb[i], (0, size[1] * j))
+    pal = strip.quantize(colors=255, method=Image.Quantize.MEDIANCUT, dither=Image.Dither.NONE)
+    return [im.quantize(palette=pal, dither=Image.Dither.NONE) for im in rgb]
+
+
+def encode_gif(path, frames: Frames, fps: float, width: int) -> None:
+    """A looping GIF; a held drawing is one GIF frame shown for its whole hold.
+
+    GIF delays are whole hundredths of a second: each is rounded so that the frames'
+    start times stay within 5 ms of t / fps."""
+    images = gif_images(frames, width)
+    idx = np.asarray(frames.frame_image)
+    starts = np.flatnonzero(np.r_[True, idx[1:] != idx[:-1]])
+    ends = np.r_[starts[1:], len(idx)]
+    cs = lambda t: np.round(100.0 * t / fps).astype(int)  # noqa: E731
+    durations = [int(10 * (e - s)) for s, e in zip(cs(starts), cs(ends))]
+    seq = [images[idx[s]] for s in starts]
+    seq[0].save(
+        str(path),
+        format="GIF",
+        save_all=True,
+        append_images=seq[1:],
+        duration=durations if len(seq) > 1 else durations[0],
+        loop=0,
+        optimize=False,
+        disposal=1,
+    )
+
+
+@node("export.video", version=1, category="Export", side_effect=True)
+class ExportVideo:
+    """Write the shot as an MP4 (H.264) and a looping GIF, at the shot's frame rate.
+
+    The GIF is scaled to ``gif_width`` and shares
+    one palette over the shot; each file is written to a temporary name and renamed.
+    """
+
+    frames = In(Frames, doc="the rendered shot")
+    mp4 = Param("hair.mp4", kind="outpath", doc="MP4 file, relative to --out")
+    gif = Param("hair.gif", kind="outpath", doc="GIF file, relative to --out")
+    write_mp4 = Param(True, doc="write the MP4")
+    write_gif = Param(True, doc="write the GIF")
+    fps = Param(0.0, min=0.0, max=240.0, unit="1/s", doc="frames per second (0: the shot's, 24)")
+    quality = Param(7.0, min=1.0, max=10.0, doc="MP4 quality (imageio-ffmpeg's scale, 10 best)")
+    gif_width = Param(480, min=0, max=8192, unit="px", doc="GIF width (0: full size)")
+    files = Out(list, doc="the files written, relative to --out")
+
+    def compute(
+        self,
+        frames: Frames,
+        *,
+        mp4: str,
+        gif: str,
+        write_mp4: bool,
+        write_gif: bool,
+        fps: float,
+        quality: float,
+        gif_width: int,
+        ctx,
+    ) -> dict:
+        if frames.n_frames == 0:
+            raise NodeInputError("frames: the shot has no frames")
+        rate = float(fps) or float(frames.fps) or 24.0
+        written = []
+        if write_mp4:
+            ctx.progress(0.0, mp4)
+            with atomic_path(ctx.output_path(mp4)) as tmp:
+                encode_mp4(tmp, frames, rate, quality)
+            written.append(mp4)
+        if write_gif:
+            ctx.progress(0.6, gif)
+            with atomic_path(ctx.output_path(gif)) as tmp:
+                encode_gif(tmp, frames, rate, gif_width)
+            written.append(gif)
+        ctx.progress(1.0)
+        return {"files": written}

@@ -1,0 +1,1 @@
+"""Render nodes: lock thickness meshes (``render.thickness``) and cel shading (``render.toon``)."""

@@ -1,0 +1,312 @@
+"""Cel shading as a deferred pass: pyrender rasterises codes, numpy turns them into tones.
+
+pyrender (offscreen, EGL) draws the head and the lock meshes unlit (``RenderFlags.FLAT``)
+with a per-vertex *code* colour instead of a shade: red holds N.L (the light's cosine,
+interpolated across triangles), green the hair's anisotropic highlight term
+1 - |T.H| (Kajiya-Kay: bright where the lock's direction is perpendicular to the half
+vector, which draws the anime "angel ring" across the locks), blue the object id (0
+background, 1 head, 2 + k lock k). Numpy then picks each pixel's tone band by
+thresholds, looks its colour up in a palette by id, draws outlines where the id
+changes (silhouettes, lock against lock, lock against head) and where the inverse
+depth kinks (a lock folding over itself), all at ``supersample`` times the output
+size, and box-filters down: the anti-aliasing. Pyrender's own 4x MSAA resolve
+averages codes at object edges; those pixels always lie under an outline. No custom
+GL shader and no private pyrender API are needed, and thresholds apply per pixel,
+so bands have smooth edges and hold still from frame to frame.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+
+import numpy as np
+
+MAX_OBJECTS = 255  # ids fit in one 8-bit channel: background, head, up to 253 locks
+HEAD_ID = 1
+FIRST_LOCK_ID = 2
+Z_NEAR, Z_FAR = 0.01, 100.0
+
+# Tone slots of the palette: lit, shadow, deep shadow, highlight.
+LIT, SHADOW, DEEP, HIGHLIGHT = range(4)
+
+
+def look_at(position: np.ndarray, target: np.ndarray, up: np.ndarray) -> np.ndarray:
+    """(4, 4) float64 camera-to-world pose, camera looking along its -z with +y up
+    (the OpenGL / pyrender convention), from (3,) position, target and up."""
+    p, t, u = (np.asarray(a, dtype=np.float64) for a in (position, target, up))
+    z = p - t
+    nz = np.linalg.norm(z)
+    if not nz > 0:
+        raise ValueError("the camera's position and target coincide")
+    z /= nz
+    x = np.cross(u, z)
+    if np.linalg.norm(x) < 1e-9:  # up along the view direction: any perpendicular will do
+        x = np.cross([0.0, 0.0, 1.0] if abs(z[2]) < 0.9 else [1.0, 0.0, 0.0], z)
+    x /= np.linalg.norm(x)
+    pose = np.eye(4)
+    pose[:3, 0], pose[:3, 1], pose[:3, 2], pose[:3, 3] = x, np.cross(z, x), z, p
+    return pose
+
+
+def project(points: np.ndarray, pose: np.ndarray, fov_deg: float, width: int, height: int):
+    """World points to pixels (origin top left, v down, pixel centres at half-integers).
+
+    points: (..., 3) float; pose: (4, 4) camera-to-world
+    returns uv (..., 2) float64 pixels and depth (...,) float64 metres in front of the camera
+    """
+    world_to_cam = np.linalg.inv(pose)
+    pc = np.asarray(points, dtype=np.float64) @ world_to_cam[:3, :3].T + world_to_cam[:3, 3]
+    depth = -pc[..., 2]
+    f = 0.5 * height / np.tan(np.radians(fov_deg) / 2.0)
+    d = np.where(np.abs(depth) > 1e-12, depth, 1e-12)
+    u = 0.5 * width + f * pc[..., 0] / d
+    v = 0.5 * height - f * pc[..., 1] / d
+    return np.stack([u, v], axis=-1), depth
+
+
+@dataclass(frozen=True)
+class ToonStyle:
+    """Colours (float RGB in [0, 1]) and thresholds of the cel look."""
+
+    light: tuple = (-0.5, 0.8, 0.6)
+    light_space: str = "camera"
+    bands: int = 2
+    shadow_threshold: float = 0.1
+    deep_threshold: float = -0.5
+    specular: bool = True
+    specular_width: float = 0.07
+    hair: tuple = (0.55, 0.33, 0.22)
+    hair_shadow: tuple = (0.35, 0.19, 0.15)
+    hair_highlight: tuple = (0.86, 0.64, 0.47)
+    skin: tuple = (1.0, 0.88, 0.78)
+    skin_shadow: tuple = (0.92, 0.68, 0.6)
+    outline: tuple = (0.0, 0.0, 0.0)
+    outline_width: float = 2.0
+    silhouette_width: float = 3.0
+    depth_edge: float = 0.004
+
+
+def palette(style: ToonStyle, n_locks: int) -> np.ndarray:
+    """(MAX_OBJECTS + 1, 4, 3) uint8 colours by object id and tone slot."""
+    pal = np.zeros((MAX_OBJECTS + 1, 4, 3), dtype=np.float64)
+
+    def deep(c):  # the third band: a darker shadow
+        return np.asarray(c) * 0.72
+
+    skin = [style.skin, style.skin_shadow, deep(style.skin_shadow), style.skin]
+    hair = [style.hair, style.hair_shadow, deep(style.hair_shadow), style.hair_highlight]
+    pal[HEAD_ID] = skin
+    pal[FIRST_LOCK_ID : FIRST_LOCK_ID + n_locks] = hair
+    return np.clip(np.round(pal * 255.0), 0, 255).astype(np.uint8)
+
+
+def _unit(v: np.ndarray) -> np.ndarray:
+    n = np.linalg.norm(v, axis=-1, keepdims=True)
+    return v / np.where(n > 1e-12, n, 1.0)
+
+
+def lock_tangents(vertices: np.ndarray, sides: int) -> np.ndarray:
+    """(K, V, 3) lock vertices (``ThicknessMeshes`` layout) -> (K, V, 3) float64 unit
+    root-to-tip directions at each vertex, from the ring centres."""
+    k, v_n, _ = vertices.shape
+    rings = (v_n - 2) // sides
+    ring_c = vertices[:, : rings * sides].reshape(k, rings, sides, 3).mean(axis=2, dtype=np.float64)
+    line = np.concatenate([ring_c, vertices[:, -1:].astype(np.float64)], axis=1)  # + the apex
+    t = np.empty_like(line)
+    t[:, 1:-1] = line[:, 2:] - line[:, :-2]
+    t[:, 0] = line[:, 1] - line[:, 0]
+    t[:, -1] = line[:, -1] - line[:, -2]
+    t = _unit(t)
+    per_vertex = np.concatenate([np.repeat(t[:, :rings], sides, axis=1), t[:, :1], t[:, -1:]], axis=1)
+    return per_vertex
+
+
+def code_colours(n_dot_l: np.ndarray, highlight: np.ndarray, ids: np.ndarray) -> np.ndarray:
+    """(N,) N.L in [-1, 1], (N,) highlight in [0, 1], (N,) int ids -> (N, 4) float32 codes."""
+    c = np.empty((n_dot_l.shape[0], 4), dtype=np.float32)
+    c[:, 0] = np.clip(0.5 * (n_dot_l + 1.0), 0.0, 1.0)
+    c[:, 1] = np.clip(highlight, 0.0, 1.0)
+    c[:, 2] = ids / 255.0
+    c[:, 3] = 1.0
+    return c
+
+
+def _disk(radius: int) -> np.ndarray:
+    r = np.arange(-radius, radius + 1)
+    return (r[:, None] ** 2 + r[None, :] ** 2) <= radius * radius + radius  # a round footprint
+
+
+def _dilate(mask: np.ndarray, radius: int) -> np.ndarray:
+    if radius <= 0:
+        return mask
+    from scipy.ndimage import binary_dilation
+
+    return binary_dilation(mask, structure=_disk(radius))
+
+
+def line_radii(style: ToonStyle, supersample: int, height: int) -> tuple[int, int]:
+    """Dilation radii (supersampled pixels) of the inner lines and the silhouettes.
+
+    Widths are pixels of a 720-line frame, scaled with ``height`` (the output's), so a
+    shot looks the same at any size; an id change marks two pixels (about one output
+    pixel at supersample 2, the thinnest line) and each unit of radius adds two."""
+    s = int(supersample)
+    k = s * height / 720.0
+    r_in = max(0, int(round(style.outline_width * k / 2.0 - 1.0)))
+    r_sil = max(0, int(round(style.silhouette_width * k / 2.0 - 1.0)))
+    return r_in, r_sil
+
+
+def shade(
+    code: np.ndarray,
+    depth: np.ndarray,
+    origin: tuple[int, int],
+    pal: np.ndarray,
+    style: ToonStyle,
+    background: np.ndarray,
+    supersample: int,
+) -> np.ndarray:
+    """The cel image from one code render of a window of the supersampled frame.
+
+    code: (h, w, 3) uint8, the FLAT render of the code colours in the window
+    depth: (h, w) float32, metres, 0 where nothing was drawn
+    origin: (row, column) of the window's top left in the supersampled frame, both
+        multiples of ``supersample``, as are h and w
+    pal: palette(); background: (H, W, 3) uint8, the output-sized background
+    returns (H, W, 3) uint8: the background with the window's shaded pixels filtered
+        down (a box filter over supersample x supersample blocks)
+    """
+    s = int(supersample)
+    r_in, r_sil = line_radii(style, s, background.shape[0])
+    out = background.copy()
+    # Shade only the box around what was drawn (plus room for the lines), in whole
+    # s x s blocks: everything outside it is background, already in ``out``.
+    drawn = code[..., 2] != 0
+    rows, cols = np.flatnonzero(drawn.any(axis=1)), np.flatnonzero(drawn.any(axis=0))
+    if rows.size == 0:
+        return out
+    pad = max(r_in, r_sil) + 2
+    y0, y1 = max(0, (rows[0] - pad) // s * s), min(code.shape[0], -(-(rows[-1] + 1 + pad) // s) * s)
+    x0, x1 = max(0, (cols[0] - pad) // s * s), min(code.shape[1], -(-(cols[-1] + 1 + pad) // s) * s)
+    code, depth = code[y0:y1, x0:x1], depth[y0:y1, x0:x1]
+    oy, ox = (origin[0] + y0) // s, (origin[1] + x0) // s  # output pixels
+    h, w = code.shape[0] // s, code.shape[1] // s
+    bg = background[oy : oy + h, ox : ox + w]
+    if s > 1:
+        bg = np.repeat(np.repeat(bg, s, axis=0), s, axis=1)
+    ids = code[..., 2]
+    n_dot_l = code[..., 0].astype(np.float32) * (2.0 / 255.0) - 1.0
+    tone = np.full(ids.shape, LIT, dtype=np.uint8)
+    shadow = n_dot_l < style.shadow_threshold
+    tone[shadow] = SHADOW
+    if style.bands >= 3:
+        tone[n_dot_l < style.deep_threshold] = DEEP
+    if style.specular:
+        hl = (code[..., 1].astype(np.float32) * (1.0 / 255.0) > 1.0 - style.specular_width) & ~shadow
+        tone[hl & (ids >= FIRST_LOCK_ID)] = HIGHLIGHT
+    flat = pal.reshape(-1, 3)[ids.astype(np.intp) * 4 + tone]
+    img = np.where((ids == 0)[..., None], bg, flat)
+
+    # Outlines: an id change marks both of its sides; silhouettes (against the
+    # background) are drawn wider than the inner lines.
+    inner = np.zeros(ids.shape, dtype=bool)
+    sil = np.zeros(ids.shape, dtype=bool)
+    for a, b in ((np.s_[:, 1:], np.s_[:, :-1]), (np.s_[1:, :], np.s_[:-1, :])):
+        diff = ids[a] != ids[b]
+        bg = diff & ((ids[a] == 0) | (ids[b] == 0))
+        inner[a] |= diff
+        inner[b] |= diff
+        sil[a] |= bg
+        sil[b] |= bg
+    # Folds within one object: the inverse depth (affine in screen space over a plane)
+    # kinks or jumps; its second difference, relative to itself, flags the crease.
+    inv = np.where(depth > 0, 1.0 / np.maximum(depth, 1e-6), 0.0).astype(np.float32)
+    for axis in (0, 1):
+        c = np.s_[1:-1, :] if axis == 0 else np.s_[:, 1:-1]
+        lo = np.s_[:-2, :] if axis == 0 else np.s_[:, :-2]
+        hi = np.s_[2:, :] if axis == 0 else np.s_[:, 2:]
+        same = (ids[lo] == ids[c]) & (ids[hi] == ids[c]) & (ids[c] != 0)
+        lap = np.abs(inv[lo] + inv[hi] - 2.0 * inv[c])
+        inner[c] |= same & (lap > style.depth_edge * inv[c])
+    lines = _dilate(inner, r_in) | _dilate(sil, r_sil)
+    ink = np.clip(np.round(np.asarray(style.outline) * 255.0), 0, 255).astype(np.uint8)
+    img[lines] = ink
+
+    if s > 1:
+        acc = img.reshape(h, s, w, s, 3).sum(axis=(1, 3), dtype=np.uint16)
+        img = (acc + (s * s) // 2) // (s * s)
+    out[oy : oy + h, ox : ox + w] = img
+    return out
+
+
+def window(points: np.ndarray, pose: np.ndarray, fov_deg: float, width: int, height: int, pad: int, align: int):
+    """The window of the frame that ``points`` project into, padded by ``pad`` pixels,
+    its corners on multiples of ``align``; the whole frame if a point is behind the
+    camera. points: (N, 3) float world; returns (row0, col0, rows, cols) ints."""
+    uv, d = project(points, pose, fov_deg, width, height)
+    if not len(d) or d.min() <= Z_NEAR or not np.isfinite(uv).all():
+        return 0, 0, height, width
+    lo = np.floor(uv.min(axis=0)).astype(np.int64) - pad
+    hi = np.ceil(uv.max(axis=0)).astype(np.int64) + pad
+    # Quantised sizes, so the renderer's framebuffer is rarely reallocated.
+    q = align * max(1, 64 // align)
+    c0, r0 = (max(0, int(v) // align * align) for v in lo)
+    c1 = min(width, c0 + -(-(int(hi[0]) - c0) // q) * q)
+    r1 = min(height, r0 + -(-(int(hi[1]) - r0) // q) * q)
+    if c1 <= c0 or r1 <= r0:
+        return 0, 0, 0, 0
+    return r0, c0, r1 - r0, c1 - c0
+
+
+class CodeRenderer:
+    """One offscreen pyrender context drawing code colours into windows of a frame."""
+
+    def __init__(self, width: int, height: int):
+        os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
+        import pyrender
+
+        self._pyrender = pyrender
+        self.width, self.height = int(width), int(height)
+        self._r = pyrender.OffscreenRenderer(self.width, self.height)
+        self._material = pyrender.MetallicRoughnessMaterial(
+            baseColorFactor=[1.0, 1.0, 1.0, 1.0], doubleSided=True, alphaMode="OPAQUE"
+        )
+
+    def render(
+        self,
+        positions: np.ndarray,
+        colours: np.ndarray,
+        faces: np.ndarray,
+        pose: np.ndarray,
+        fov_deg: float,
+        win: tuple[int, int, int, int],
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Draw the window ``win`` = (row0, col0, rows, cols) of the frame.
+
+        positions (N, 3) float32 world, colours (N, 4) float32 codes, faces (F, 3) int32,
+        pose (4, 4) camera-to-world, vertical fov over the whole frame
+        returns code (rows, cols, 3) uint8 and depth (rows, cols) float32 (0: nothing)
+        """
+        pr = self._pyrender
+        r0, c0, rows, cols = win
+        scene = pr.Scene(bg_color=[0.0, 0.0, 0.0, 0.0], ambient_light=[0.0, 0.0, 0.0])
+        prim = pr.Primitive(
+            positions=positions, color_0=colours, indices=faces, material=self._material, mode=pr.GLTF.TRIANGLES
+        )
+        scene.add(pr.Mesh([prim]))
+        # The full frame's pinhole, its principal point shifted into the window: the
+        # window's pixels are exactly the frame's pixels there.
+        f = 0.5 * self.height / np.tan(np.radians(fov_deg) / 2.0)
+        cam = pr.IntrinsicsCamera(
+            fx=f, fy=f, cx=0.5 * self.width - c0, cy=0.5 * self.height - r0, znear=Z_NEAR, zfar=Z_FAR
+        )
+        scene.add(cam, pose=pose)
+        self._r.viewport_width, self._r.viewport_height = cols, rows
+        code, depth = self._r.render(scene, flags=pr.RenderFlags.FLAT)
+        return code, depth
+
+    def close(self) -> None:
+        if self._r is not None:
+            self._r.delete()
+            self._r = None

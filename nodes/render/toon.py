@@ -1,0 +1,211 @@
+"""The ``render.toon`` node: cel-shaded frames of the head and the locks through pyrender."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from hairgraph import In, NodeInputError, Out, Param, node
+from hairgraph.types import Animation, HeadMesh
+from hairgraph.types.render import Frames, ThicknessMeshes
+
+from ._toon import (
+    FIRST_LOCK_ID,
+    HEAD_ID,
+    MAX_OBJECTS,
+    CodeRenderer,
+    ToonStyle,
+    code_colours,
+    line_radii,
+    lock_tangents,
+    look_at,
+    palette,
+    shade,
+    window,
+)
+
+
+def _colour(doc: str, default: list) -> Param:
+    return Param(default, kind="color", size=3, min=0.0, max=1.0, doc=doc)
+
+
+def _head_normals(head: HeadMesh) -> np.ndarray:
+    """(V, 3) float64 unit area-weighted vertex normals of the head."""
+    v, f = np.asarray(head.vertices, dtype=np.float64), np.asarray(head.faces, dtype=np.int64)
+    fn = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])  # length = twice the area
+    n = np.zeros_like(v)
+    for c in range(3):
+        np.add.at(n, f[:, c], fn)
+    return n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-20)
+
+
+def _load_background(path: str, width: int, height: int, ctx) -> np.ndarray:
+    """(height, width, 3) uint8 from an image file, resized to fill the frame."""
+    import imageio.v3 as iio
+    from PIL import Image
+
+    p = ctx.resolve_input(path)
+    try:
+        img = np.asarray(iio.imread(p))
+    except Exception as e:  # every plugin raises its own kind: all mean "unreadable"
+        raise NodeInputError(f"background_image {path!r}: cannot read it ({type(e).__name__}: {e})") from None
+    if img.ndim == 2:
+        img = np.repeat(img[..., None], 3, axis=2)
+    if img.ndim != 3 or img.shape[2] not in (3, 4):
+        raise NodeInputError(f"background_image {path!r}: expected an RGB image, got shape {img.shape}")
+    if img.dtype != np.uint8:
+        img = np.clip(img.astype(np.float64) / max(float(img.max()), 1.0) * 255.0, 0, 255).astype(np.uint8)
+    pil = Image.fromarray(np.ascontiguousarray(img[..., :3])).resize((width, height), Image.Resampling.LANCZOS)
+    return np.asarray(pil, dtype=np.uint8)
+
+
+@node("render.toon", version=1, category="Render")
+class Toon:
+    """Cel-shade the shot: flat tone bands, a hair highlight band, black outlines.
+
+    pyrender draws the head (posed per frame) and the lock meshes offscreen (EGL);
+    each pixel gets the lit, shadow (and with 3 bands a deep shadow) colour of its
+    object by thresholds on N.L from the light, locks an optional crisp highlight
+    band, and outlines are drawn on silhouettes, between locks and where a lock folds
+    over itself. Rendered at ``supersample`` x the size and box-filtered down
+    (anti-aliasing). The camera is the Animation's per-frame camera (vertical field of
+    view kept; the aspect is this node's width / height). Each distinct drawing is
+    rendered once and held frames reuse it.
+    """
+
+    meshes = In(ThicknessMeshes, doc="the lock meshes from render.thickness")
+    animation = In(Animation, doc="the shot: camera, head pose and drawings per frame")
+    head = In(HeadMesh, optional=True, doc="the head, head space; posed by the Animation's head_pose")
+    width = Param(1280, min=16, max=8192, unit="px", doc="image width")
+    height = Param(720, min=16, max=8192, unit="px", doc="image height")
+    supersample = Param(2, min=1, max=4, doc="render at this many times the size and filter down (anti-aliasing)")
+    light = Param([-0.5, 0.8, 0.6], min=-1e3, max=1e3, doc="direction toward the light")
+    light_space = Param("camera", choices=("camera", "world"), doc="camera: the light turns with the camera")
+    bands = Param(2, choices=(2, 3), doc="tone bands: lit and shadow, or also a deep shadow")
+    shadow_threshold = Param(0.1, min=-1.0, max=1.0, doc="N.L below this is shadow")
+    deep_threshold = Param(-0.5, min=-1.0, max=1.0, doc="N.L below this is deep shadow (3 bands)")
+    specular = Param(True, doc="a crisp highlight band across the hair")
+    specular_width = Param(0.07, min=0.0, max=1.0, doc="highlight where |hair direction . half vector| < this")
+    hair_color = _colour("hair, lit", [0.55, 0.33, 0.22])
+    hair_shadow = _colour("hair, in shadow", [0.35, 0.19, 0.15])
+    hair_highlight = _colour("hair highlight band", [0.86, 0.64, 0.47])
+    skin_color = _colour("head, lit", [1.0, 0.88, 0.78])
+    skin_shadow = _colour("head, in shadow", [0.92, 0.68, 0.6])
+    outline_color = _colour("outlines", [0.0, 0.0, 0.0])
+    outline_width = Param(
+        2.0, min=0.0, max=20.0, unit="px", doc="lines between locks and on folds (pixels at 720 lines, scaled)"
+    )
+    silhouette_width = Param(
+        3.0, min=0.0, max=20.0, unit="px", doc="lines against the background (pixels at 720 lines, scaled)"
+    )
+    depth_edge = Param(0.004, min=1e-5, max=1.0, scale="log", doc="fold-line sensitivity (relative inverse-depth kink)")
+    background = _colour("background colour", [0.86, 0.92, 0.98])
+    background_image = Param("", kind="path", doc="optional image behind everything (resized to fill)")
+    frames = Out(Frames, doc="each distinct drawing once, and the drawing each frame shows")
+
+    def compute(self, meshes, animation, head=None, *, ctx=None, **p) -> dict:
+        w, h, s = int(p["width"]), int(p["height"]), int(p["supersample"])
+        t_n, k_n = meshes.n_frames, meshes.n_locks
+        if animation.n_frames != t_n or len(animation.lock_ids) != k_n:
+            raise NodeInputError(
+                f"meshes ({t_n} frames x {k_n} locks) and animation ({animation.n_frames} frames x "
+                f"{len(animation.lock_ids)} locks) do not match"
+            )
+        if k_n + FIRST_LOCK_ID > MAX_OBJECTS + 1:
+            raise NodeInputError(f"{k_n} locks: at most {MAX_OBJECTS + 1 - FIRST_LOCK_ID} can be rendered")
+        cams = animation.camera
+        if cams.n_frames != t_n:
+            raise NodeInputError(f"the camera track has {cams.n_frames} frames, the animation {t_n}")
+        drawing = np.asarray(animation.drawing, dtype=np.int64)
+        if drawing.shape != (t_n,) or (t_n and (drawing.min() < 0 or drawing.max() >= t_n)):
+            raise NodeInputError(f"animation.drawing must be ({t_n},) frame numbers in 0..{t_n - 1}")
+        light = np.asarray(p["light"], dtype=np.float64)
+        if not np.linalg.norm(light) > 0:
+            raise NodeInputError("light: the direction is zero")
+        light /= np.linalg.norm(light)
+        style = ToonStyle(
+            light=tuple(light),
+            light_space=p["light_space"],
+            bands=int(p["bands"]),
+            shadow_threshold=p["shadow_threshold"],
+            deep_threshold=p["deep_threshold"],
+            specular=bool(p["specular"]),
+            specular_width=p["specular_width"],
+            hair=tuple(p["hair_color"]),
+            hair_shadow=tuple(p["hair_shadow"]),
+            hair_highlight=tuple(p["hair_highlight"]),
+            skin=tuple(p["skin_color"]),
+            skin_shadow=tuple(p["skin_shadow"]),
+            outline=tuple(p["outline_color"]),
+            outline_width=p["outline_width"],
+            silhouette_width=p["silhouette_width"],
+            depth_edge=p["depth_edge"],
+        )
+        pal = palette(style, k_n)
+        if p["background_image"]:
+            bg = _load_background(p["background_image"], w, h, ctx)
+        else:
+            bg = np.empty((h, w, 3), dtype=np.uint8)
+            bg[:] = np.clip(np.round(np.asarray(p["background"]) * 255.0), 0, 255).astype(np.uint8)
+
+        sides = _ring_sides(meshes)
+        faces = np.asarray(meshes.faces, dtype=np.int64)
+        v_n = meshes.vertices.shape[2]
+        lock_faces = (faces[None] + (np.arange(k_n) * v_n)[:, None, None]).reshape(-1, 3)
+        lock_ids = np.repeat(FIRST_LOCK_ID + np.arange(k_n), v_n)
+        if head is not None:
+            hv = np.asarray(head.vertices, dtype=np.float64)
+            hn = _head_normals(head)
+            hf = np.asarray(head.faces, dtype=np.int64) + k_n * v_n
+            all_faces = np.concatenate([lock_faces, hf]).astype(np.int32)
+        else:
+            all_faces = lock_faces.astype(np.int32)
+
+        uniq, frame_image = np.unique(drawing, return_inverse=True)
+        images = np.empty((len(uniq), h, w, 3), dtype=np.uint8)
+        renderer = CodeRenderer(w * s, h * s)
+        try:
+            for i, d in enumerate(uniq):
+                if ctx is not None:
+                    ctx.progress(i / len(uniq), f"drawing {i + 1}/{len(uniq)} (frame {int(d)})")
+                pose = look_at(cams.positions[d], cams.targets[d], cams.ups[d])
+                to_light = pose[:3, :3] @ light if style.light_space == "camera" else light
+                verts = np.asarray(meshes.vertices[d], dtype=np.float64)  # (K, V, 3)
+                nrm = np.asarray(meshes.normals[d], dtype=np.float64)
+                tan = lock_tangents(verts, sides)
+                view = pose[:3, 3] - verts
+                view /= np.maximum(np.linalg.norm(view, axis=-1, keepdims=True), 1e-12)
+                half = to_light + view
+                half /= np.maximum(np.linalg.norm(half, axis=-1, keepdims=True), 1e-12)
+                hl = 1.0 - np.abs((tan * half).sum(-1))
+                codes = [code_colours((nrm @ to_light).ravel(), hl.ravel(), lock_ids)]
+                positions = [verts.reshape(-1, 3)]
+                if head is not None:
+                    hp = np.asarray(animation.head_pose[d], dtype=np.float64)
+                    positions.append(hv @ hp[:3, :3].T + hp[:3, 3])
+                    normal_m = np.linalg.inv(hp[:3, :3]).T  # normals under a general affine pose
+                    hnw = hn @ normal_m.T
+                    hnw /= np.maximum(np.linalg.norm(hnw, axis=1, keepdims=True), 1e-12)
+                    codes.append(code_colours(hnw @ to_light, np.zeros(len(hv)), np.full(len(hv), HEAD_ID)))
+                pos = np.concatenate(positions).astype(np.float32)
+                fov = float(cams.fov_deg[d])
+                win = window(pos, pose, fov, w * s, h * s, pad=max(line_radii(style, s, h)) + 4, align=s)
+                if win[2] == 0:
+                    images[i] = bg
+                    continue
+                code, depth = renderer.render(pos, np.concatenate(codes), all_faces, pose, fov, win)
+                images[i] = shade(code, depth, win[:2], pal, style, bg, s)
+        finally:
+            renderer.close()
+        if ctx is not None:
+            ctx.progress(1.0)
+        return {"frames": Frames(images=images, frame_image=frame_image.astype(np.int32), fps=float(animation.fps))}
+
+
+def _ring_sides(meshes: ThicknessMeshes) -> int:
+    """Vertices per ring, read back from the shared topology (the root fan's size)."""
+    v_n = meshes.vertices.shape[2]
+    root = v_n - 2
+    sides = int(np.count_nonzero((np.asarray(meshes.faces) == root).any(axis=1)))
+    if sides < 3 or (v_n - 2) % sides:
+        raise NodeInputError(f"meshes: {v_n} vertices per lock do not look like render.thickness rings")
+    return sides

@@ -1,0 +1,62 @@
+"""export.frames: a PNG per frame under --out, read back exactly; no half-written files."""
+
+import imageio.v3 as iio
+import numpy as np
+import pytest
+
+from hairgraph import EvalContext, NodeInputError
+from hairgraph.types.render import Frames
+from hairgraph_nodes.export import _atomic
+from hairgraph_nodes.export.frames import ExportFrames
+
+NT = ExportFrames.__hairgraph_node__
+
+
+def frames(n_frames=6, on_twos=False, w=64, h=48) -> Frames:
+    """Flat-colour frames with a moving square, distinct per drawing."""
+    idx = np.arange(n_frames) // 2 if on_twos else np.arange(n_frames)
+    d = int(idx.max()) + 1
+    images = np.zeros((d, h, w, 3), dtype=np.uint8)
+    images[:] = (200, 220, 240)
+    for i in range(d):
+        images[i, 10:30, 4 + 6 * i : 24 + 6 * i] = (140, 84, 56)
+    return Frames(images=images, frame_image=idx.astype(np.int32), fps=24.0)
+
+
+def run(fr, out, **params):
+    return ExportFrames().compute(fr, ctx=EvalContext("frames", out_dir=out), **{**NT.default_params(), **params})
+
+
+def test_round_trip(tmp_path):
+    fr = frames(5, on_twos=True)
+    files = run(fr, tmp_path)["files"]
+    assert files == [f"frames/frame_{i:04d}.png" for i in range(1, 6)]
+    for t, name in enumerate(files):
+        back = iio.imread(tmp_path / name)
+        assert back.shape == (48, 64, 3) and np.array_equal(back, fr.frame(t))
+    assert sorted(p.name for p in (tmp_path / "frames").iterdir()) == [f.split("/")[1] for f in files]
+
+
+def test_pattern_and_numbering(tmp_path):
+    files = run(frames(2), tmp_path, pattern="x/shot_%03d.png", first_number=0)["files"]
+    assert files == ["x/shot_000.png", "x/shot_001.png"]
+    with pytest.raises(NodeInputError, match="integer field"):
+        run(frames(2), tmp_path, pattern="x/no_number.png")
+
+
+def test_refuses_paths_outside_out(tmp_path):
+    with pytest.raises(NodeInputError):
+        run(frames(2), tmp_path / "out", pattern="../escape_%04d.png")
+    assert not (tmp_path / "escape_0001.png").exists()
+
+
+def test_failed_write_leaves_nothing(tmp_path, monkeypatch):
+    def broken(target, data):
+        with _atomic.atomic_path(target) as tmp:
+            tmp.write_bytes(data[: len(data) // 2])
+            raise OSError("disk full")
+
+    monkeypatch.setattr("hairgraph_nodes.export.frames.write_bytes", broken)
+    with pytest.raises(OSError):
+        run(frames(3), tmp_path)
+    assert list((tmp_path / "frames").iterdir()) == []
