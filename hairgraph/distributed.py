@@ -29,7 +29,9 @@ class LocalExecutor:
 
     name = "local"
 
-    def map(self, fn: Callable, items: Sequence, *, keys: list[str], disk: DiskCache | None, on_done, cancelled) -> list:
+    def map(
+        self, fn: Callable, items: Sequence, *, keys: list[str], disk: DiskCache | None, on_done, cancelled
+    ) -> list:
         out = []
         for i, item in enumerate(items):
             if cancelled():
@@ -88,7 +90,9 @@ class DaskExecutor:
         except (OSError, TimeoutError, ValueError) as e:
             raise InputError(f"cannot reach the Dask scheduler {address or '(local)'}: {e}") from None
 
-    def map(self, fn: Callable, items: Sequence, *, keys: list[str], disk: DiskCache | None, on_done, cancelled) -> list:
+    def map(
+        self, fn: Callable, items: Sequence, *, keys: list[str], disk: DiskCache | None, on_done, cancelled
+    ) -> list:
         from distributed import as_completed
 
         out: list[Any] = [None] * len(items)
@@ -105,7 +109,7 @@ class DaskExecutor:
                 item,
                 keys[i],
                 str(disk.root) if disk is not None else None,
-                key=f"hairgraph-{keys[i][:24]}",
+                key=f"hairgraph-{keys[i]}",
                 retries=self.RETRIES,
                 pure=False,
             )

@@ -100,6 +100,7 @@ class Toon:
     depth_edge = Param(0.004, min=1e-5, max=1.0, scale="log", doc="fold-line sensitivity (relative inverse-depth kink)")
     background = _colour("background colour", [0.86, 0.92, 0.98])
     background_image = Param("", kind="path", doc="optional image behind everything (resized to fill)")
+    chunk_frames = Param(12, min=1, max=100_000, doc="drawings per chunk of work (a task on a cluster)")
     frames = Out(Frames, doc="each distinct drawing once, and the drawing each frame shows")
 
     def compute(self, meshes, animation, head=None, *, ctx=None, **p) -> dict:
@@ -161,44 +162,87 @@ class Toon:
             all_faces = lock_faces.astype(np.int32)
 
         uniq, frame_image = np.unique(drawing, return_inverse=True)
-        images = np.empty((len(uniq), h, w, 3), dtype=np.uint8)
-        renderer = CodeRenderer(w * s, h * s)
-        try:
-            for i, d in enumerate(uniq):
-                if ctx is not None:
-                    ctx.progress(i / len(uniq), f"drawing {i + 1}/{len(uniq)} (frame {int(d)})")
-                pose = look_at(cams.positions[d], cams.targets[d], cams.ups[d])
-                to_light = pose[:3, :3] @ light if style.light_space == "camera" else light
-                verts = np.asarray(meshes.vertices[d], dtype=np.float64)  # (K, V, 3)
-                nrm = np.asarray(meshes.normals[d], dtype=np.float64)
-                tan = lock_tangents(verts, sides)
-                view = pose[:3, 3] - verts
-                view /= np.maximum(np.linalg.norm(view, axis=-1, keepdims=True), 1e-12)
-                half = to_light + view
-                half /= np.maximum(np.linalg.norm(half, axis=-1, keepdims=True), 1e-12)
-                hl = 1.0 - np.abs((tan * half).sum(-1))
-                codes = [code_colours((nrm @ to_light).ravel(), hl.ravel(), lock_ids)]
-                positions = [verts.reshape(-1, 3)]
-                if head is not None:
-                    hp = np.asarray(animation.head_pose[d], dtype=np.float64)
-                    positions.append(hv @ hp[:3, :3].T + hp[:3, 3])
-                    normal_m = np.linalg.inv(hp[:3, :3]).T  # normals under a general affine pose
-                    hnw = hn @ normal_m.T
-                    hnw /= np.maximum(np.linalg.norm(hnw, axis=1, keepdims=True), 1e-12)
-                    codes.append(code_colours(hnw @ to_light, np.zeros(len(hv)), np.full(len(hv), HEAD_ID)))
-                pos = np.concatenate(positions).astype(np.float32)
-                fov = float(cams.fov_deg[d])
-                win = window(pos, pose, fov, w * s, h * s, pad=max(line_radii(style, s, h)) + 4, align=s)
-                if win[2] == 0:
-                    images[i] = bg
-                    continue
-                code, depth = renderer.render(pos, np.concatenate(codes), all_faces, pose, fov, win)
-                images[i] = shade(code, depth, win[:2], pal, style, bg, s)
-        finally:
-            renderer.close()
+        common = {
+            "width": w,
+            "height": h,
+            "supersample": s,
+            "style": style,
+            "palette": pal,
+            "background": bg,
+            "sides": sides,
+            "faces": all_faces,
+            "lock_ids": lock_ids,
+            "head_vertices": hv if head is not None else None,
+            "head_normals": hn if head is not None else None,
+        }
+        step = int(p["chunk_frames"])
+        jobs = [
+            {
+                **common,
+                "vertices": meshes.vertices[idx],
+                "normals": meshes.normals[idx],
+                "cam_positions": cams.positions[idx],
+                "cam_targets": cams.targets[idx],
+                "cam_ups": cams.ups[idx],
+                "fov_deg": cams.fov_deg[idx],
+                "head_pose": animation.head_pose[idx],
+            }
+            for idx in (uniq[i : i + step] for i in range(0, len(uniq), step))
+        ]
         if ctx is not None:
-            ctx.progress(1.0)
+            parts = ctx.map(render_chunk, jobs, label="drawings", message=f"{len(uniq)} drawings")
+        else:
+            parts = [render_chunk(j) for j in jobs]
+        images = np.concatenate(parts) if parts else np.empty((0, h, w, 3), dtype=np.uint8)
         return {"frames": Frames(images=images, frame_image=frame_image.astype(np.int32), fps=float(animation.fps))}
+
+
+def render_chunk(job: dict) -> np.ndarray:
+    """Render one chunk of drawings (module-level, so a Dask worker can run it).
+
+    job: vertices, normals (N, K, V, 3); cam_positions, cam_targets, cam_ups (N, 3);
+        fov_deg (N,); head_pose (N, 4, 4); and the shot's width, height, supersample,
+        style, palette, background, sides, faces, lock_ids, head_vertices, head_normals
+    returns: (N, height, width, 3) uint8, the same pixels whichever process renders them
+    """
+    w, h, s, style = job["width"], job["height"], job["supersample"], job["style"]
+    hv, hn = job["head_vertices"], job["head_normals"]
+    n = len(job["fov_deg"])
+    images = np.empty((n, h, w, 3), dtype=np.uint8)
+    light = np.asarray(style.light, dtype=np.float64)
+    renderer = CodeRenderer(w * s, h * s)
+    try:
+        for i in range(n):
+            pose = look_at(job["cam_positions"][i], job["cam_targets"][i], job["cam_ups"][i])
+            to_light = pose[:3, :3] @ light if style.light_space == "camera" else light
+            verts = np.asarray(job["vertices"][i], dtype=np.float64)  # (K, V, 3)
+            nrm = np.asarray(job["normals"][i], dtype=np.float64)
+            tan = lock_tangents(verts, job["sides"])
+            view = pose[:3, 3] - verts
+            view /= np.maximum(np.linalg.norm(view, axis=-1, keepdims=True), 1e-12)
+            half = to_light + view
+            half /= np.maximum(np.linalg.norm(half, axis=-1, keepdims=True), 1e-12)
+            hl = 1.0 - np.abs((tan * half).sum(-1))
+            codes = [code_colours((nrm @ to_light).ravel(), hl.ravel(), job["lock_ids"])]
+            positions = [verts.reshape(-1, 3)]
+            if hv is not None:
+                hp = np.asarray(job["head_pose"][i], dtype=np.float64)
+                positions.append(hv @ hp[:3, :3].T + hp[:3, 3])
+                normal_m = np.linalg.inv(hp[:3, :3]).T  # normals under a general affine pose
+                hnw = hn @ normal_m.T
+                hnw /= np.maximum(np.linalg.norm(hnw, axis=1, keepdims=True), 1e-12)
+                codes.append(code_colours(hnw @ to_light, np.zeros(len(hv)), np.full(len(hv), HEAD_ID)))
+            pos = np.concatenate(positions).astype(np.float32)
+            fov = float(job["fov_deg"][i])
+            win = window(pos, pose, fov, w * s, h * s, pad=max(line_radii(style, s, h)) + 4, align=s)
+            if win[2] == 0:
+                images[i] = job["background"]
+                continue
+            code, depth = renderer.render(pos, np.concatenate(codes), job["faces"], pose, fov, win)
+            images[i] = shade(code, depth, win[:2], job["palette"], style, job["background"], s)
+    finally:
+        renderer.close()
+    return images
 
 
 def _ring_sides(meshes: ThicknessMeshes) -> int:
