@@ -242,6 +242,12 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--repeats", type=int, default=None)
     b.add_argument("--save", metavar="FILE.npy", default=None)
     b.add_argument("--chains", type=int, default=None, help="sim: chains in the batch (default: HC16's 8192)")
+    b.add_argument(
+        "--designs",
+        type=int,
+        default=None,
+        help="sim: build a database of N designs in-process and on 1 and 2 Dask workers",
+    )
     b.set_defaults(fn=cmd_bench)
     return p
 

@@ -51,6 +51,10 @@ def run(name: str, *, repeats: int | None = None, options: dict | None = None) -
         from .engine import run_engine_bench
 
         return run_engine_bench(repeats=repeats or 7)
+    if name == "sim" and options.get("designs"):
+        from .scale import run_scale_bench
+
+        return run_scale_bench(designs=options["designs"], repeats=repeats or 3)
     if name == "sim":
         try:
             from hairgraph_nodes.sim._hc16 import run_hc16
