@@ -1,0 +1,70 @@
+"""Projecting the whole motion database into key cameras, vectorised over units, frames
+and locks (chunked over units to bound temporaries), and quantising the projected
+segment angles into the uint16 codes the matcher screens with. Pure numpy.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from hairgraph.types import Camera
+from hairgraph.types.sketch import angle_codes
+
+from ..camera._pinhole import basis, focal_pixels
+
+CHUNK_POINTS = 1 << 21  # points projected per chunk
+
+
+def resample_equal_arc(uv: np.ndarray) -> np.ndarray:
+    """(..., P, 2) float polylines -> (..., P, 2) the same polylines resampled at P points of
+    equal image arc length (as sketch.load resamples strokes), so a projected lock and a
+    stroke are compared at the same arc-length positions even where perspective makes the
+    projected links unequal."""
+    P = uv.shape[-2]
+    seg = np.sqrt(((uv[..., 1:, :] - uv[..., :-1, :]) ** 2).sum(-1))  # (..., P-1)
+    cum = np.concatenate([np.zeros(seg.shape[:-1] + (1,), seg.dtype), np.cumsum(seg, -1)], -1)  # (..., P)
+    t = cum[..., -1:] * (np.arange(P, dtype=seg.dtype) / (P - 1))  # (..., P) targets
+    i = (cum[..., None, :] <= t[..., :, None]).sum(-1) - 1  # segment containing each target
+    i = np.clip(i, 0, P - 2)
+    c0 = np.take_along_axis(cum, i, -1)
+    sl = np.take_along_axis(seg, i, -1)
+    w = np.where(sl > 0, (t - c0) / np.where(sl > 0, sl, 1), 0.0)[..., None]
+    a = np.take_along_axis(uv, i[..., None], -2)
+    b = np.take_along_axis(uv, (i + 1)[..., None], -2)
+    return (1 - w) * a + w * b
+
+
+def project_database(points: np.ndarray, cam: Camera, progress=None) -> tuple[np.ndarray, np.ndarray, int]:
+    """Project (S, F, K, L+1, 3) float world points into ``cam``.
+
+    returns: uv (S, F, K, L+1, 2) float32 pixels, codes (K, L, S*F) uint16 angle codes of
+        the segments of each projected lock resampled at equal image arc length (as the
+        sketches are), and the number of points behind the camera
+    """
+    S, F, K, P, _ = points.shape
+    L = P - 1
+    b = basis(cam).astype(np.float32)
+    pos = np.asarray(cam.position, np.float32)
+    f = np.float32(focal_pixels(cam))
+    cx, cy = np.float32(0.5 * cam.width), np.float32(0.5 * cam.height)
+    uv = np.empty((S, F, K, P, 2), np.float32)
+    codes = np.empty((K, L, S * F), np.uint16)
+    step = max(1, CHUNK_POINTS // max(1, F * K * P))
+    behind = 0
+    for s0 in range(0, S, step):
+        s1 = min(S, s0 + step)
+        c = (points[s0:s1].astype(np.float32, copy=False) - pos) @ b.T  # (s, F, K, P, 3)
+        z = c[..., 2]
+        behind += int(np.count_nonzero(z <= 0))
+        z = np.where(np.abs(z) < 1e-12, np.float32(1e-12), z)
+        blk = uv[s0:s1]
+        np.multiply(c[..., 0] / z, f, out=blk[..., 0])
+        blk[..., 0] += cx
+        np.multiply(c[..., 1] / z, f, out=blk[..., 1])
+        blk[..., 1] += cy
+        d = np.diff(resample_equal_arc(blk), axis=3)  # (s, F, K, L, 2)
+        ang = np.arctan2(d[..., 1], d[..., 0])
+        codes[:, :, s0 * F : s1 * F] = angle_codes(ang).reshape(-1, K, L).transpose(1, 2, 0)
+        if progress is not None:
+            progress(s1 / S)
+    return uv, codes, behind

@@ -1,0 +1,110 @@
+"""The ``match.find`` node: paper Eq. 1, each key frame's best database unit and frame.
+
+For each key frame and each sketched lock, every (unit, frame) of the database is
+scored by Eq. 1: the mean absolute difference between the sketch's and the projected
+centerline's segment angles, root to tip, wrapped to (-pi, pi], where every difference
+must be under the threshold ``th``; the smallest error wins. ``per_lock`` (default)
+chooses for each sketched lock on its own; ``joint`` chooses one (unit, frame) for all
+of a key's sketched locks, scored over all their segments. A lock the key's sketch
+does not draw takes the choice of its nearest sketched lock (by root position). Where
+no candidate is under ``th``, the smallest-error one is still chosen, flagged
+(``under_threshold`` false) and warned about; every choice goes into ``report.json``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from hairgraph import In, NodeInputError, Out, Param, node
+from hairgraph.types.sketch import MatchResult, Projection, Sketches
+
+from ._eq1 import exact_angles_from_uv, search
+
+
+def match_all(projection: Projection, sketches: Sketches, th: float, mode: str, progress=None) -> MatchResult:
+    """Eq. 1 choices for every key and lock (see the node's doc). Arrays (M, K)."""
+    M = sketches.n_keys
+    K = len(projection.lock_ids)
+    F = projection.frames_per_unit
+    seq = np.zeros((M, K), np.int64)
+    frm = np.zeros((M, K), np.int64)
+    err = np.full((M, K), np.nan)
+    under = np.zeros((M, K), bool)
+    sketched = np.zeros((M, K), bool)
+    follows = np.zeros((M, K), np.int64)
+    for m, sk in enumerate(sketches.sketches):
+        codes = projection.codes[m]
+        exact = exact_angles_from_uv(projection.uv[m])
+        ang = sk.angles()  # (J, L)
+        idx = sk.lock_index
+        if mode == "joint":
+            n, e, ok = search(codes, exact, idx, ang, th)
+            picks = [(n, e, ok)] * len(idx)
+        else:
+            picks = []
+            for j in range(len(idx)):
+                picks.append(search(codes, exact, idx[j : j + 1], ang[j : j + 1], th))
+                if progress is not None:
+                    progress((m + (j + 1) / len(idx)) / M)
+        for j, k in enumerate(idx.tolist()):
+            n, e, ok = picks[j]
+            seq[m, k], frm[m, k], err[m, k], under[m, k] = n // F, n % F, e, ok
+            sketched[m, k] = True
+            follows[m, k] = k
+        # unsketched locks: the nearest sketched lock's choice
+        d = np.linalg.norm(projection.roots[:, None, :] - projection.roots[None, idx, :], axis=2)  # (K, J)
+        near = idx[np.argmin(d, axis=1)]
+        free = ~sketched[m]
+        follows[m, free] = near[free]
+        seq[m, free] = seq[m, near[free]]
+        frm[m, free] = frm[m, near[free]]
+        err[m, free] = err[m, near[free]]
+        under[m, free] = under[m, near[free]]
+        if progress is not None:
+            progress((m + 1) / M)
+    return MatchResult(
+        key_frames=projection.key_frames.copy(),
+        sequence=seq,
+        frame=frm,
+        error=err,
+        under_threshold=under,
+        sketched=sketched,
+        follows=follows,
+        lock_ids=tuple(projection.lock_ids),
+        th=float(th),
+        mode=mode,
+    )
+
+
+@node("match.find", version=1, category="Match")
+class MatchFind:
+    """Paper Eq. 1: each key frame's (unit, frame) per sketched lock, or jointly.
+
+    Output MatchResult arrays: sequence, frame (M, K) int64; error (M, K) float64 rad;
+    under_threshold, sketched (M, K) bool; follows (M, K) int64.
+    """
+
+    projection = In(Projection, doc="the database in each key camera (match.project)")
+    sketches = In(Sketches, doc="the key sketches")
+    th = Param(0.6, min=1e-3, max=3.1416, unit="rad", doc="every segment's angle difference must be below this")
+    mode = Param("per_lock", choices=("per_lock", "joint"), doc="match each sketched lock alone, or all jointly")
+    matches = Out(MatchResult, doc="the chosen unit and frame per key frame and lock")
+
+    def compute(self, projection, sketches, *, th, mode, ctx):
+        if not np.array_equal(projection.key_frames, sketches.frames):
+            raise NodeInputError("projection: made from other sketches (key frames differ); wire the same sketch.load")
+        if tuple(projection.lock_ids) != tuple(sketches.lock_ids):
+            raise NodeInputError("sketches: another hair model than the projected database's")
+        if projection.codes.shape[2] != sketches.n_links:
+            raise NodeInputError(
+                f"sketches: {sketches.n_links} segments per lock, the database {projection.codes.shape[2]}"
+            )
+        res = match_all(projection, sketches, th, mode, progress=lambda f: ctx.progress(f, "Eq. 1"))
+        for m, kf in enumerate(res.key_frames.tolist()):
+            bad = [res.lock_ids[k] for k in np.flatnonzero(res.sketched[m] & ~res.under_threshold[m])]
+            if bad:
+                ctx.warn(
+                    f"key frame {kf}: no database frame has every segment within th={th:g} rad for "
+                    f"{', '.join(bad)}; the closest is used (flagged in the report)"
+                )
+        return {"matches": res}

@@ -1,0 +1,66 @@
+"""The ``match.project`` node: the motion database projected into every key camera.
+
+For each key sketch's camera, every centerline point of every unit, frame and lock is
+projected (pinhole, pixels from the top left, v down), vectorised over the whole
+database; the segment angles are kept as uint16 codes in a segment-major layout that
+``match.find`` screens quickly. Points behind a camera are counted and warned about.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from hairgraph import In, NodeInputError, Out, node
+from hairgraph.types import MotionDB
+from hairgraph.types.sketch import Projection, Sketches
+
+from ..camera._pinhole import CameraError, basis
+from ._project import project_database
+
+
+@node("match.project", version=1, category="Match")
+class MatchProject:
+    """Project the database's centerlines into each key camera.
+
+    Output arrays: uv (M, S, F, K, L+1, 2) float32 pixels; codes (M, K, L, S*F) uint16.
+    """
+
+    db = In(MotionDB, doc="the motion database: S units x F frames x K locks")
+    sketches = In(Sketches, doc="the key sketches, whose cameras are projected through")
+    projection = Out(Projection, doc="the database in every key camera's image plane")
+
+    def compute(self, db, sketches, *, ctx):
+        if sketches.n_keys == 0:
+            raise NodeInputError("sketches: no key sketches")
+        if tuple(sketches.lock_ids) != tuple(db.lock_ids):
+            raise NodeInputError("sketches: the sketches were loaded against another hair model than the database's")
+        L = db.points.shape[3] - 1
+        if sketches.n_links != L:
+            raise NodeInputError(f"sketches: resampled to {sketches.n_links} segments, the database has {L}")
+        M = sketches.n_keys
+        S, F, K = db.points.shape[:3]
+        uv = np.empty((M, S, F, K, L + 1, 2), np.float32)
+        codes = np.empty((M, K, L, S * F), np.uint16)
+        behind = np.zeros(M, np.int64)
+        for m, sk in enumerate(sketches.sketches):
+            try:
+                basis(sk.camera, where=f"sketch {sk.source} camera")
+            except CameraError as e:
+                raise NodeInputError(str(e)) from None
+            uv[m], codes[m], behind[m] = project_database(
+                db.points, sk.camera, progress=lambda f, m=m, kf=sk.frame: ctx.progress((m + f) / M, f"key frame {kf}")
+            )
+            if behind[m]:
+                ctx.warn(f"key frame {sk.frame}: {behind[m]} database points lie behind the camera")
+        roots = np.asarray(db.points[0, 0, :, 0], np.float64)
+        return {
+            "projection": Projection(
+                key_frames=sketches.frames,
+                cameras=tuple(s.camera for s in sketches.sketches),
+                uv=uv,
+                codes=codes,
+                behind=behind,
+                roots=roots,
+                lock_ids=tuple(db.lock_ids),
+            )
+        }

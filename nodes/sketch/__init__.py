@@ -1,0 +1,1 @@
+"""Sketches: the animator's key-frame drawings (``sketch.load``: sketch.json and SVG files)."""

@@ -1,0 +1,119 @@
+"""The ``timeline.transition`` node: the shot, each key's unit blended into the next by
+paper Eq. 4.
+
+Each key frame's deformed unit is placed so that its matched frame falls on the key
+frame (per lock, since locks may match different frames); it plays forward from there
+and, toward the next key, that key's unit plays into its own key frame (a unit holds
+its first or last frame beyond its few frames). Between key frames k_i and k_(i+1) the
+two are blended with weight S(t), t = (frame - k_i) / (k_(i+1) - k_i), S from Eq. 4
+with the transition's c, in angle space so that every segment keeps its length. Before
+the first key and after the last the nearest unit plays out and settles (holds its
+end frame). The camera per frame comes from the camera track, whose length is the
+shot's.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from hairgraph import In, NodeInputError, Out, Param, node
+from hairgraph.types import Animation, CameraTrack, HairModel
+from hairgraph.types.sketch import DeformedUnits
+
+from ._blend import blend_head, blend_poses, transition_s
+
+
+def shot_weights(key_frames: np.ndarray, n_frames: int, cs: list[float]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """For each shot frame: the unit blended from (a), into (b), and the weight S.
+
+    returns: a (T,) int64, b (T,) int64, w (T,) float64 (b == a and w == 0 outside keys)
+    """
+    t = np.arange(n_frames)
+    M = len(key_frames)
+    i = np.clip(np.searchsorted(key_frames, t, side="right") - 1, 0, M - 1)
+    a = i.copy()
+    b = np.minimum(i + 1, M - 1)
+    w = np.zeros(n_frames)
+    inside = (t >= key_frames[0]) & (t < key_frames[-1]) & (b > a)
+    for j in range(M - 1):
+        sel = inside & (a == j)
+        tau = (t[sel] - key_frames[j]) / float(key_frames[j + 1] - key_frames[j])
+        w[sel] = transition_s(tau, cs[j])
+    b = np.where(inside, b, a)
+    return a, b, w
+
+
+def assemble(units: DeformedUnits, n_frames: int, cs: list[float]):
+    """(points (T, K, L+1, 3), boundary (T, K, L+1, 2, 3), head (T, 4, 4)) float64."""
+    kf = units.key_frames
+    M, F, K = units.points.shape[:3]
+    a, b, w = shot_weights(kf, n_frames, cs)
+    t = np.arange(n_frames)
+    lk = np.arange(K)
+
+    def local(unit):  # (T, K) the unit frame each lock shows at each shot frame
+        return np.clip(units.key_offset[unit] + (t - kf[unit])[:, None], 0, F - 1)
+
+    la, lb = local(a), local(b)
+    ua, ub = a[:, None], b[:, None]
+    pa, pb = units.points[ua, la, lk[None]], units.points[ub, lb, lk[None]]
+    ba, bb = units.boundary[ua, la, lk[None]], units.boundary[ub, lb, lk[None]]
+    pts, bnd = blend_poses(pa, pb, ba, bb, np.broadcast_to(w[:, None], (n_frames, K)))
+    lead_a = np.clip(units.key_offset[a, 0] + (t - kf[a]), 0, F - 1)
+    lead_b = np.clip(units.key_offset[b, 0] + (t - kf[b]), 0, F - 1)
+    head = blend_head(units.head_pose[a, lead_a], units.head_pose[b, lead_b], w)
+    return pts, bnd, head
+
+
+@node("timeline.transition", version=1, category="Timeline")
+class Transition:
+    """Blend each key frame's unit into the next with S(t) (paper Eq. 4), into an Animation.
+
+    Output Animation (T = the camera track's frames): points (T, K, L+1, 3) float32,
+    boundary (T, K, L+1, 2, 3) float32, head_pose (T, 4, 4) float32, drawing arange(T).
+    """
+
+    units = In(DeformedUnits, doc="one deformed unit per key frame (deform.rbf)")
+    camera = In(CameraTrack, doc="the camera per frame; its length is the shot's")
+    model = In(HairModel, doc="the hair model: lock groups and thickness")
+    c = Param(1.0, min=1e-3, max=1e3, scale="log", doc="Eq. 4: large: close to linear; small: close to a step")
+    c_per_transition = Param([], kind="list", doc="c for each transition between consecutive keys (empty: c for all)")
+    animation = Out(Animation, doc="T frames of K locks, with the camera per frame")
+
+    def compute(self, units, camera, model, *, c, c_per_transition, ctx):
+        T = camera.n_frames
+        kf = units.key_frames
+        M = units.n_keys
+        if M == 0:
+            raise NodeInputError("units: no key frames")
+        if tuple(model.lock_ids) != tuple(units.lock_ids):
+            raise NodeInputError("model: another hair model than the units' (lock ids differ)")
+        if kf.min() < 0 or kf.max() >= T:
+            raise NodeInputError(f"camera: the shot has {T} frames but a key frame is at {int(kf.max())}")
+        if c_per_transition:
+            if len(c_per_transition) != M - 1:
+                raise NodeInputError(
+                    f"c_per_transition: {len(c_per_transition)} values for the {M - 1} transitions between {M} keys"
+                )
+            if not all(
+                isinstance(v, (int, float)) and not isinstance(v, bool) and 1e-3 <= v <= 1e3 for v in c_per_transition
+            ):
+                raise NodeInputError("c_per_transition: expected numbers in [0.001, 1000]")
+            cs = [float(v) for v in c_per_transition]
+        else:
+            cs = [float(c)] * max(M - 1, 0)
+        ctx.progress(0.0, f"{T} frames")
+        pts, bnd, head = assemble(units, T, cs)
+        ctx.progress(1.0)
+        anim = Animation(
+            points=pts.astype(np.float32),
+            boundary=bnd.astype(np.float32),
+            head_pose=head.astype(np.float32),
+            camera=camera,
+            lock_ids=tuple(model.lock_ids),
+            groups=tuple(model.groups),
+            thickness=np.asarray(model.thickness, np.float32),
+            fps=float(camera.fps),
+            drawing=np.arange(T, dtype=np.int32),
+        )
+        return {"animation": anim}

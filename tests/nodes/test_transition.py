@@ -1,0 +1,119 @@
+"""timeline.transition: paper Eq. 4 by hand, angle-space blending, placement, settling."""
+
+import numpy as np
+import pytest
+
+from hairgraph import EvalContext, NodeInputError
+from hairgraph.types import CameraTrack
+from hairgraph.types.sketch import DeformedUnits
+from hairgraph_nodes.timeline._blend import blend_poses, transition_s
+from hairgraph_nodes.timeline.transition import Transition
+
+
+def test_eq4_hand_computed():
+    for c in (0.01, 1.0, 100.0):
+        assert np.isclose(transition_s(0.0, c), 0.0)
+        assert np.isclose(transition_s(1.0, c), 1.0)
+        assert np.isclose(transition_s(0.5, c), 0.5)
+    # c = 1, t = 3/4: (1 + 2 * 0.5 / 1.5) / 2 = 5/6
+    assert np.isclose(transition_s(0.75, 1.0), 5.0 / 6.0)
+    t = np.linspace(0, 1, 101)
+    assert np.abs(transition_s(t, 1e4) - t).max() < 1e-3  # large c: linear
+    step = transition_s(t, 1e-4)
+    assert np.abs(step[t < 0.45]).max() < 1e-2 and np.abs(step[t > 0.55] - 1).max() < 1e-2  # small c: a step
+    assert np.all(np.diff(transition_s(t, 0.3)) >= 0)
+
+
+def test_blend_keeps_lengths_and_ends():
+    rng = np.random.default_rng(1)
+    lengths = rng.uniform(0.005, 0.02, 6)
+
+    def pose(seed):
+        d = np.random.default_rng(seed).normal(size=(6, 3))
+        d /= np.linalg.norm(d, axis=1, keepdims=True)
+        return np.concatenate([[[0, 0, 0]], np.cumsum(d * lengths[:, None], 0)])
+
+    a, b = pose(2), pose(3)
+    ba = np.stack([a - 0.001, a + 0.001], 1)
+    bb = np.stack([b - 0.001, b + 0.001], 1)
+    for w in (0.0, 0.3, 0.5, 1.0):
+        p, bnd = blend_poses(a, b, ba, bb, np.array(w))
+        assert np.allclose(np.linalg.norm(np.diff(p, axis=0), axis=1), lengths, rtol=1e-12)
+        assert bnd.shape == (7, 2, 3)
+    assert np.allclose(blend_poses(a, b, ba, bb, np.array(0.0))[0], a)
+    assert np.allclose(blend_poses(a, b, ba, bb, np.array(1.0))[0], b)
+
+
+class Model:
+    lock_ids = ("a", "b")
+    groups = ("bangs", "side")
+    thickness = np.array([0.004, 0.005])
+
+
+def units():
+    """Two keys (frames 10 and 30), F = 3 frames, K = 2 locks of 2 links, straight locks
+    whose angle encodes (key, unit frame): key 0 points along +x, key 1 along +y."""
+    M, F, K, L = 2, 3, 2, 2
+    pts = np.zeros((M, F, K, L + 1, 3))
+    for m in range(M):
+        for f in range(F):
+            ang = m * np.pi / 2 + 0.05 * f
+            d = np.array([np.cos(ang), np.sin(ang), 0.0]) * 0.01
+            pts[m, f, :, 1] = d
+            pts[m, f, :, 2] = 2 * d
+    bnd = np.stack([pts, pts], axis=-2)
+    return DeformedUnits(
+        key_frames=np.array([10, 30]),
+        points=pts,
+        boundary=bnd,
+        head_pose=np.tile(np.eye(4), (M, F, 1, 1)),
+        key_offset=np.array([[1, 1], [0, 2]]),
+        sequence=np.zeros((M, K), np.int64),
+        angle_offsets=np.zeros((M, K, L)),
+        lock_ids=("a", "b"),
+    )
+
+
+def track(T):
+    z = np.zeros((T, 3))
+    return CameraTrack(z + [0, 0, 1], z, z + [0, 1, 0], np.full(T, 30.0), 64, 48, 24.0)
+
+
+def angle(p):
+    d = p[..., 1, :] - p[..., 0, :]
+    return np.arctan2(d[..., 1], d[..., 0])
+
+
+def test_transition_places_blends_and_settles():
+    u = units()
+    anim = Transition().compute(u, track(40), Model(), c=1.0, c_per_transition=[], ctx=EvalContext("t"))["animation"]
+    assert anim.points.shape == (40, 2, 3, 3) and anim.points.dtype == np.float32
+    assert anim.boundary.shape == (40, 2, 3, 2, 3) and anim.head_pose.shape == (40, 4, 4)
+    assert anim.drawing.tolist() == list(range(40)) and anim.camera.n_frames == 40
+    assert anim.groups == ("bangs", "side") and anim.fps == 24.0
+    a = angle(anim.points.astype(np.float64))  # (T, K)
+    # at each key frame: that key's unit at its matched frame, per lock
+    assert np.allclose(a[10], [0.05, 0.05], atol=1e-6)
+    assert np.allclose(a[30], [np.pi / 2, np.pi / 2 + 0.1], atol=1e-6)
+    # before the first key: unit 0 played backwards to its first frame and held
+    assert np.allclose(a[0], [0.0, 0.0], atol=1e-6) and np.allclose(a[9], [0.0, 0.0], atol=1e-6)
+    # after the last key: the last unit plays out and holds its end frame
+    assert np.allclose(a[39], [np.pi / 2 + 0.1, np.pi / 2 + 0.1], atol=1e-6)
+    # halfway between keys, S = 1/2: the mean of the two held poses (angle space)
+    assert np.isclose(a[20, 0], 0.5 * (0.1 + np.pi / 2), atol=1e-6)
+    # lengths fixed on every frame
+    seg = np.linalg.norm(np.diff(anim.points.astype(np.float64), axis=2), axis=-1)
+    assert np.allclose(seg, 0.01, rtol=1e-6)
+
+
+def test_small_c_is_a_cut_and_per_transition_c():
+    u = units()
+    anim = Transition().compute(u, track(40), Model(), c=1.0, c_per_transition=[1e-3], ctx=EvalContext("t"))[
+        "animation"
+    ]
+    a = angle(anim.points.astype(np.float64))
+    assert np.isclose(a[15, 0], 0.1, atol=2e-2) and np.isclose(a[25, 0], np.pi / 2, atol=2e-2)
+    with pytest.raises(NodeInputError, match="c_per_transition"):
+        Transition().compute(u, track(40), Model(), c=1.0, c_per_transition=[1.0, 2.0], ctx=EvalContext("t"))
+    with pytest.raises(NodeInputError, match="shot has 20 frames"):
+        Transition().compute(u, track(20), Model(), c=1.0, c_per_transition=[], ctx=EvalContext("t"))

@@ -1,0 +1,74 @@
+"""The three sketch-to-animation example graphs run headless (reduced database) through
+``hairgraph run``, and their report.json lists one match per key frame and sketched lock."""
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import hairgraph
+from hairgraph.cli import main
+from hairgraph.evaluate import Evaluator
+
+GRAPHS = Path(__file__).resolve().parent.parent / "graphs"
+REDUCED = [  # 8 wind designs, half a second, 8 links: seconds even on the numpy fallback
+    "impulses.grid_directions=4",
+    "impulses.grid_strengths=[1.0,2.0]",
+    "impulses.grid_elevations_deg=[0.0]",
+    "impulses.grid_starts=[0.0]",
+    "sim.duration=0.5",
+    "strands.links=8",
+]
+
+
+def sketched(graph: str) -> list[tuple[int, str]]:
+    g = hairgraph.load(GRAPHS / graph)
+    rows = []
+    for p in g.get("sketches.paths"):
+        path = GRAPHS / p
+        doc = json.loads((path.with_name(path.name + ".json") if path.suffix == ".svg" else path).read_text())
+        if path.suffix == ".svg":
+            import re
+
+            locks = re.findall(r'<path id="([^"]+)"', path.read_text())
+        else:
+            locks = list(doc["strands"])
+        rows += [(doc["frame"], lock) for lock in locks]
+    return sorted(rows)
+
+
+@pytest.mark.parametrize("graph", ["wind_demo.hgraph", "head_turn.hgraph", "second_character.hgraph"])
+def test_graph_runs_headless_and_reports_matches(graph, tmp_path):
+    args = ["run", str(GRAPHS / graph), "--out", str(tmp_path), "--no-cache", "--quiet"]
+    for s in REDUCED:
+        args += ["--set", s]
+    assert main(args) == 0
+    report = json.loads((tmp_path / "report.json").read_text())
+    rows = report["matches"]
+    assert sorted((r["key_frame"], r["lock"]) for r in rows) == sketched(graph)
+    for r in rows:
+        assert set(r) == {"key_frame", "lock", "sequence", "frame", "error", "under_threshold"}
+        assert 0 <= r["sequence"] < 8 * 2 and 0 <= r["frame"] < 5 and r["error"] >= 0
+    ids = {n["id"] for n in report["nodes"]}
+    assert {"project", "find", "deform", "transition", "twos"} <= ids
+
+
+def test_wind_demo_animation_and_changing_c_rematches_nothing():
+    g = hairgraph.load(GRAPHS / "wind_demo.hgraph")
+    for s in REDUCED:
+        ref, value = s.split("=")
+        g.set(ref, json.loads(value))
+    ev = Evaluator(g)
+    r = ev.evaluate()
+    assert r.ok, r.errors
+    anim = r.outputs["transition"]["animation"]
+    assert anim.points.shape == (120, 31, 9, 3) and anim.camera.n_frames == 120
+    assert np.all(np.isfinite(anim.points))
+    seg = np.linalg.norm(np.diff(anim.points.astype(np.float64), axis=2), axis=-1)
+    assert np.allclose(seg, seg[0], rtol=1e-4)  # every lock keeps its link lengths on every frame
+    assert r.outputs["twos"]["held"].drawing[:4].tolist() == [0, 0, 2, 2]
+    g.set("transition.c", 0.25)
+    r2 = ev.evaluate()
+    recomputed = {nid for nid, st in r2.stats.items() if st.cached is None}
+    assert recomputed == {"transition", "twos"}
