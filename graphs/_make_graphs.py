@@ -23,14 +23,19 @@ SKETCHES = HERE / "sketches"
 W, H = 1280, 720
 FRONT = {"position": [0.0, 0.02, 0.8], "target": [0.0, -0.01, 0.0], "up": [0.0, 1.0, 0.0], "fov_deg": 30.0}
 
-DATABASE = {  # impulse grid of the example graphs: 96 wind designs, 384 units of 5 frames
+# The impulses an animator designs for each shot (paper section 4): winds along the
+# shot's own wind axis, at a few strengths, tilts and start times. A database of winds
+# from every side would also let a sketch match hair blown toward or away from the
+# camera, which looks the same in 2D and wrong in the shot.
+SIDE_WIND = {  # wind_demo, second_character: +x and -x, 72 designs, 288 units of 5 frames
     "grid_kinds": ["wind"],
-    "grid_directions": 8,
-    "grid_strengths": [0.5, 1.0, 2.0],
-    "grid_elevations_deg": [0.0, 30.0],
+    "grid_directions": 2,
+    "grid_strengths": [0.5, 1.0, 1.5, 2.0],
+    "grid_elevations_deg": [-20.0, 0.0, 20.0],
     "grid_regions": ["uniform"],
-    "grid_starts": [0.0, 0.25],
+    "grid_starts": [0.0, 0.25, 0.5],
 }
+TURN_WIND = {**SIDE_WIND, "grid_directions": 4, "grid_elevations_deg": [0.0, 20.0]}  # head_turn: 96 designs
 
 
 def rest_model(head: str, layout: str):
@@ -126,11 +131,12 @@ def write_svg(path: Path, doc):
     write_json(path.with_name(path.name + ".json"), side)
 
 
-def pipeline(g, head, layout, sketch_paths, *, camera=None, frames=120):
-    """The sketches-to-animation graph; ``camera``: a fixed key camera's params."""
+def pipeline(g, head, layout, sketch_paths, *, name, database=SIDE_WIND, camera=None, frames=120):
+    """The sketches-to-animation graph, rendered and exported under --out as NAME.*;
+    ``camera``: a fixed key camera's params."""
     g.add("mesh.load_head", "head", path=head)
     g.add("hair.build_strands", "strands", layout=layout)
-    g.add("impulse.design", "impulses", **DATABASE)
+    g.add("impulse.design", "impulses", **database)
     g.add("sim.batch", "sim", duration=1.0)
     g.add("sketch.load", "sketches", paths=sketch_paths, frames=frames)
     g.add("camera.track", "track", frames=frames)
@@ -139,6 +145,12 @@ def pipeline(g, head, layout, sketch_paths, *, camera=None, frames=120):
     g.add("deform.rbf", "deform")
     g.add("timeline.transition", "transition", c=1.0)
     g.add("timeline.on_twos", "twos")
+    g.add("render.thickness", "thickness")
+    g.add("render.toon", "toon", width=W, height=H)
+    g.add("export.frames", "frames", pattern=f"{name}/frames/frame_%04d.png")
+    g.add("export.video", "video", mp4=f"{name}.mp4", gif=f"{name}.gif")
+    g.add("export.svg", "svg", pattern=f"{name}/svg/frame_%04d.svg", width=W, height=H)
+    g.add("export.usd", "usd", path=f"{name}.usd")
     wires = [
         ("head.head", "strands.head"),
         ("strands.model", "sim.model"),
@@ -155,6 +167,16 @@ def pipeline(g, head, layout, sketch_paths, *, camera=None, frames=120):
         ("track.track", "transition.camera"),
         ("strands.model", "transition.model"),
         ("transition.animation", "twos.animation"),
+        ("twos.held", "thickness.animation"),
+        ("thickness.meshes", "toon.meshes"),
+        ("twos.held", "toon.animation"),
+        ("head.head", "toon.head"),
+        ("toon.frames", "frames.frames"),
+        ("toon.frames", "video.frames"),
+        ("twos.held", "svg.animation"),
+        ("head.head", "svg.head"),
+        ("twos.held", "usd.animation"),
+        ("head.head", "usd.head"),
     ]
     if camera is not None:
         g.add("camera.key", "camera", frame=0, width=W, height=H, **camera)
@@ -163,6 +185,17 @@ def pipeline(g, head, layout, sketch_paths, *, camera=None, frames=120):
         wires += [("sketches.keys", "track.keys")]
     for a, b in wires:
         g.connect(a, b)
+    # tests/test_example_graphs.py runs every example with these (a small database, small frames)
+    g.ui["test_overrides"] = {
+        "impulses.grid_directions": 4,
+        "impulses.grid_strengths": [1.0, 2.0],
+        "impulses.grid_elevations_deg": [0.0],
+        "impulses.grid_starts": [0.0],
+        "sim.duration": 0.5,
+        "strands.links": 8,
+        "toon.width": 320,
+        "toon.height": 180,
+    }
     return g
 
 
@@ -189,7 +222,7 @@ def main():
             name = f"wind_{i + 1}.sketch.json"
             write_json(SKETCHES / name, doc)
         names.append(f"sketches/{name}")
-    g = pipeline(hairgraph.new(), "builtin:head", "builtin:default", names, camera=FRONT)
+    g = pipeline(hairgraph.new(), "builtin:head", "builtin:default", names, name="wind_demo", camera=FRONT)
     hairgraph.save(g, HERE / "wind_demo.hgraph")
 
     # head_turn: the camera swings from the front round to the character's right side
@@ -210,7 +243,7 @@ def main():
         name = f"turn_{i + 1}.sketch.json"
         write_json(SKETCHES / name, doc)
         names.append(f"sketches/{name}")
-    g = pipeline(hairgraph.new(), "builtin:head", "builtin:default", names)
+    g = pipeline(hairgraph.new(), "builtin:head", "builtin:default", names, name="head_turn", database=TURN_WIND)
     hairgraph.save(g, HERE / "head_turn.hgraph")
 
     # second_character: another head and hairstyle, its own lock layout; a wind from the
@@ -228,7 +261,7 @@ def main():
         name = f"second_{i + 1}.sketch.json"
         write_json(SKETCHES / name, doc)
         names.append(f"sketches/{name}")
-    g = pipeline(hairgraph.new(), "builtin:head2", "builtin:second", names, camera=FRONT)
+    g = pipeline(hairgraph.new(), "builtin:head2", "builtin:second", names, name="second_character", camera=FRONT)
     hairgraph.save(g, HERE / "second_character.hgraph")
 
 

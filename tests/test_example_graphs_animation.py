@@ -19,6 +19,8 @@ REDUCED = [  # 8 wind designs, half a second, 8 links: seconds even on the numpy
     "impulses.grid_starts=[0.0]",
     "sim.duration=0.5",
     "strands.links=8",
+    "toon.width=320",
+    "toon.height=180",
 ]
 
 
@@ -60,7 +62,7 @@ def test_wind_demo_animation_and_changing_c_rematches_nothing():
         ref, value = s.split("=")
         g.set(ref, json.loads(value))
     ev = Evaluator(g)
-    r = ev.evaluate()
+    r = ev.evaluate(["twos.held"])
     assert r.ok, r.errors
     anim = r.outputs["transition"]["animation"]
     assert anim.points.shape == (120, 31, 9, 3) and anim.camera.n_frames == 120
@@ -69,6 +71,6 @@ def test_wind_demo_animation_and_changing_c_rematches_nothing():
     assert np.allclose(seg, seg[0], rtol=1e-4)  # every lock keeps its link lengths on every frame
     assert r.outputs["twos"]["held"].drawing[:4].tolist() == [0, 0, 2, 2]
     g.set("transition.c", 0.25)
-    r2 = ev.evaluate()
+    r2 = ev.evaluate(["twos.held"])
     recomputed = {nid for nid, st in r2.stats.items() if st.cached is None}
     assert recomputed == {"transition", "twos"}

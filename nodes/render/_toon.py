@@ -22,9 +22,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-MAX_OBJECTS = 255  # ids fit in one 8-bit channel: background, head, up to 253 locks
+MAX_OBJECTS = 255  # ids fit in one 8-bit channel: background, head, up to 252 locks, scalp
 HEAD_ID = 1
 FIRST_LOCK_ID = 2
+SCALP_ID = MAX_OBJECTS  # the head's hair-covered part, painted in the hair's tones
 Z_NEAR, Z_FAR = 0.01, 100.0
 
 # Tone slots of the palette: lit, shadow, deep shadow, highlight.
@@ -98,7 +99,22 @@ def palette(style: ToonStyle, n_locks: int) -> np.ndarray:
     hair = [style.hair, style.hair_shadow, deep(style.hair_shadow), style.hair_highlight]
     pal[HEAD_ID] = skin
     pal[FIRST_LOCK_ID : FIRST_LOCK_ID + n_locks] = hair
+    pal[SCALP_ID] = [style.hair_shadow, style.hair_shadow, deep(style.hair_shadow), style.hair_shadow]
     return np.clip(np.round(pal * 255.0), 0, 255).astype(np.uint8)
+
+
+def scalp_faces(vertices: np.ndarray, faces: np.ndarray, roots: np.ndarray, radius: float) -> np.ndarray:
+    """Which head faces the hair grows from: within ``radius`` of a lock's root and not
+    below it (so the hairline stays at the roots), the way a cel artist paints the
+    scalp between locks in the hair's shadow tone instead of leaving skin showing.
+
+    vertices: (V, 3) float64, faces: (F, 3) int, roots: (K, 3) float64, all head space
+    returns: (F,) bool
+    """
+    d = vertices[:, None, :] - roots[None, :, :]  # (V, K, 3)
+    dist = np.linalg.norm(d, axis=-1)
+    near = (dist < radius) & (d[..., 1] > -0.25 * radius)
+    return near.any(axis=1)[faces].sum(axis=1) >= 2
 
 
 def _unit(v: np.ndarray) -> np.ndarray:

@@ -11,7 +11,7 @@ from hairgraph.types.render import Frames, ThicknessMeshes
 from ._toon import (
     FIRST_LOCK_ID,
     HEAD_ID,
-    MAX_OBJECTS,
+    SCALP_ID,
     CodeRenderer,
     ToonStyle,
     code_colours,
@@ -19,6 +19,7 @@ from ._toon import (
     lock_tangents,
     look_at,
     palette,
+    scalp_faces,
     shade,
     window,
 )
@@ -100,6 +101,9 @@ class Toon:
     depth_edge = Param(0.004, min=1e-5, max=1.0, scale="log", doc="fold-line sensitivity (relative inverse-depth kink)")
     background = _colour("background colour", [0.86, 0.92, 0.98])
     background_image = Param("", kind="path", doc="optional image behind everything (resized to fill)")
+    scalp_radius = Param(
+        0.03, min=0.0, max=1.0, unit="m", doc="paint the head this near the lock roots in the hair's shadow (0: off)"
+    )
     chunk_frames = Param(12, min=1, max=100_000, doc="drawings per chunk of work (a task on a cluster)")
     frames = Out(Frames, doc="each distinct drawing once, and the drawing each frame shows")
 
@@ -111,8 +115,8 @@ class Toon:
                 f"meshes ({t_n} frames x {k_n} locks) and animation ({animation.n_frames} frames x "
                 f"{len(animation.lock_ids)} locks) do not match"
             )
-        if k_n + FIRST_LOCK_ID > MAX_OBJECTS + 1:
-            raise NodeInputError(f"{k_n} locks: at most {MAX_OBJECTS + 1 - FIRST_LOCK_ID} can be rendered")
+        if k_n + FIRST_LOCK_ID > SCALP_ID:
+            raise NodeInputError(f"{k_n} locks: at most {SCALP_ID - FIRST_LOCK_ID} can be rendered")
         cams = animation.camera
         if cams.n_frames != t_n:
             raise NodeInputError(f"the camera track has {cams.n_frames} frames, the animation {t_n}")
@@ -156,7 +160,15 @@ class Toon:
         if head is not None:
             hv = np.asarray(head.vertices, dtype=np.float64)
             hn = _head_normals(head)
-            hf = np.asarray(head.faces, dtype=np.int64) + k_n * v_n
+            hf = np.asarray(head.faces, dtype=np.int64)
+            head_ids = np.full(len(hf), HEAD_ID)
+            if p["scalp_radius"] > 0:
+                pose0 = np.asarray(animation.head_pose[0], dtype=np.float64)
+                roots = (np.asarray(animation.points[0, :, 0], dtype=np.float64) - pose0[:3, 3]) @ pose0[:3, :3]
+                head_ids[scalp_faces(hv, hf, roots, p["scalp_radius"])] = SCALP_ID
+            # one vertex per face corner: an id is flat across its face, never blended
+            hv, hn, head_ids = hv[hf].reshape(-1, 3), hn[hf].reshape(-1, 3), np.repeat(head_ids, 3)
+            hf = np.arange(len(hv)).reshape(-1, 3) + k_n * v_n
             all_faces = np.concatenate([lock_faces, hf]).astype(np.int32)
         else:
             all_faces = lock_faces.astype(np.int32)
@@ -174,6 +186,7 @@ class Toon:
             "lock_ids": lock_ids,
             "head_vertices": hv if head is not None else None,
             "head_normals": hn if head is not None else None,
+            "head_ids": head_ids if head is not None else None,
         }
         step = int(p["chunk_frames"])
         jobs = [
@@ -231,7 +244,7 @@ def render_chunk(job: dict) -> np.ndarray:
                 normal_m = np.linalg.inv(hp[:3, :3]).T  # normals under a general affine pose
                 hnw = hn @ normal_m.T
                 hnw /= np.maximum(np.linalg.norm(hnw, axis=1, keepdims=True), 1e-12)
-                codes.append(code_colours(hnw @ to_light, np.zeros(len(hv)), np.full(len(hv), HEAD_ID)))
+                codes.append(code_colours(hnw @ to_light, np.zeros(len(hv)), job["head_ids"]))
             pos = np.concatenate(positions).astype(np.float32)
             fov = float(job["fov_deg"][i])
             win = window(pos, pose, fov, w * s, h * s, pad=max(line_radii(style, s, h)) + 4, align=s)
