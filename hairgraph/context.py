@@ -43,6 +43,7 @@ class EvalContext:
         self._executor = executor
         self._disk = disk
         self.node_key = node_key
+        self.written: list[Path] = []  # every output path handed out: a side effect's files
 
     # progress and cancellation -------------------------------------------------
     def progress(self, fraction: float, message: str = "") -> None:
@@ -107,4 +108,5 @@ class EvalContext:
         if root != target and root not in target.parents:
             raise NodeInputError(f"path {relative!r} leaves the output folder")
         target.parent.mkdir(parents=True, exist_ok=True)
+        self.written.append(target)
         return target

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
 import threading
 import time
 import traceback
@@ -200,8 +201,8 @@ class Evaluator:
                 self._fingerprints.get(nid),
                 [[e.dst_port, self._keys[e.src], e.src_port] for e in g.input_edges(nid)],
             ]
-            if t.side_effect:
-                doc.append(str(self.out_dir))
+            if t.side_effect:  # the same export into another folder is another side effect
+                doc.append(str(self.out_dir.resolve()) if self.out_dir else None)
             blob = json.dumps(doc, sort_keys=True, separators=(",", ":"), ensure_ascii=True)
             self._keys[nid] = hashlib.sha256(blob.encode()).hexdigest()
         return self._keys[node_id]
@@ -283,7 +284,7 @@ class Evaluator:
     def _lookup(self, nid: str, key: str):
         n = self.graph.nodes[nid]
         if n.type.side_effect:
-            return None
+            return self._lookup_side_effect(nid, key)
         value = self.memory.get(key)
         if value is not None:  # the hot path of an unchanged re-evaluation: keep it bare
             return value, NodeStats(nid, n.type.type_id, 0.0, "memory")
@@ -300,6 +301,29 @@ class Evaluator:
         st = NodeStats(nid, n.type_id, seconds=time.perf_counter() - t0, cached=source)
         self._emit("node_cached", node=nid, stats=st)
         return value, st
+
+    def _lookup_side_effect(self, nid: str, key: str):
+        """A side effect (an export) is done if the same inputs already wrote the same
+        files into the same folder and every one of them is still there, unchanged (its
+        size and mtime as written); otherwise it runs again."""
+        t0 = time.perf_counter()
+        record = self.memory.get(key)
+        source = "memory"
+        if record is None and self.disk is not None:
+            record, source = self.disk.get(key), "disk"
+        if not isinstance(record, dict) or "files" not in record:
+            return None
+        for path, size, mtime in record["files"]:
+            try:
+                stat = os.stat(path)
+            except OSError:
+                return None
+            if stat.st_size != size or stat.st_mtime_ns != mtime:
+                return None
+        n = self.graph.nodes[nid]
+        st = NodeStats(nid, n.type_id, seconds=time.perf_counter() - t0, cached=source)
+        self._emit("node_cached", node=nid, stats=st)
+        return record["outputs"], st
 
     def _compute(self, nid: str, key: str, inputs: dict, st: NodeStats):
         n = self.graph.nodes[nid]
@@ -339,7 +363,18 @@ class Evaluator:
         st.seconds = time.perf_counter() - t0
         st.warnings = ctx.warnings
         _freeze(result)
-        if not nt.side_effect:
+        if nt.side_effect:
+            files = []
+            for p in dict.fromkeys(ctx.written):
+                try:
+                    stat = os.stat(p)
+                except OSError:
+                    continue
+                files.append([str(p), stat.st_size, stat.st_mtime_ns])
+            self.memory.put(key, {"outputs": result, "files": files})
+            if self.disk is not None:
+                self.disk.put(key, {"outputs": result, "files": files})
+        else:
             self.memory.put(key, result)
             if self.disk is not None:
                 self.disk.put(key, result)

@@ -14,6 +14,7 @@ animation in 5 minutes.
 from __future__ import annotations
 
 import statistics
+import tempfile
 import time
 from pathlib import Path
 
@@ -129,9 +130,10 @@ def bench_graph(repeats: int) -> tuple[dict, dict, dict]:
     colds, recache, rechange = [], [], []
     recomputed = []
     frames = None
+    out = tempfile.TemporaryDirectory(prefix="hairgraph-bench-")
     for _ in range(repeats):
         g = hairgraph.load(path)
-        ev = Evaluator(g)  # memory cache only: a cold start
+        ev = Evaluator(g, out_dir=out.name)  # memory cache only: a cold start, with rendering and video
         t0 = time.perf_counter()
         r = ev.evaluate()
         colds.append(time.perf_counter() - t0)
@@ -146,6 +148,7 @@ def bench_graph(repeats: int) -> tuple[dict, dict, dict]:
         r = ev.evaluate()
         rechange.append(time.perf_counter() - t0)
         recomputed = sorted(nid for nid, st in r.stats.items() if st.cached is None)
+    out.cleanup()
     cold, cache, change = (statistics.median(x) for x in (colds, recache, rechange))
     results = {
         "wind_demo_cold": _entry(cold, frames, "frames/s", repeats),
@@ -161,12 +164,19 @@ def bench_graph(repeats: int) -> tuple[dict, dict, dict]:
     return results, ratios, info
 
 
+def bench_render(repeats: int) -> tuple[dict, dict, dict]:
+    """render.toon's seconds per frame at 1280x720 on a demo-like shot (nodes/render/_bench)."""
+    from hairgraph_nodes.render._bench import render_bench
+
+    return render_bench(repeats=repeats), {}, {}
+
+
 def run_pipeline_bench(repeats: int = 3) -> dict:
     """DESIGN.md's benchmark object for ``hairgraph bench pipeline``."""
     import hairgraph.bench
 
     results, ratios, info = {}, {}, {}
-    for part in (bench_match, bench_graph):
+    for part in (bench_match, bench_render, bench_graph):
         r, q, i = part(repeats)
         results.update(r)
         ratios.update(q)

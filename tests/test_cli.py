@@ -34,9 +34,18 @@ def test_run_writes_report_and_outputs_then_reuses_the_disk_cache(run_cli, regis
     assert report["matches"] == []
     res = run_cli("run", p, "--out", out, "--json")
     report = json.loads(res.stdout)
-    # pull-based: "a" comes from the disk cache, so its upstream "s" is not even visited
-    assert {n["id"]: n["cached"] for n in report["nodes"]} == {"a": True, "w": False}
+    # pull-based: the export already wrote its file from the same inputs, so nothing
+    # upstream of it is even visited
+    assert {n["id"]: n["cached"] for n in report["nodes"]} == {"w": True}
     assert counter() == {"src": 1, "add": 1}
+    # a deleted output is written again, from the cached upstream value
+    (out / "result.txt").unlink()
+    report = json.loads(run_cli("run", p, "--out", out, "--json").stdout)
+    assert {n["id"]: n["cached"] for n in report["nodes"]} == {"a": True, "w": False}
+    assert (out / "result.txt").read_text() == "3.0" and counter() == {"src": 1, "add": 1}
+    # the same graph into another folder writes there too
+    assert run_cli("run", p, "--out", tmp_path / "elsewhere").returncode == 0
+    assert (tmp_path / "elsewhere" / "result.txt").read_text() == "3.0"
 
 
 def test_set_overrides_a_parameter(run_cli, registry, tmp_path):
