@@ -250,3 +250,79 @@ def test_two_runs_sharing_one_cache_both_finish(tmp_path):
     assert [p.returncode for p in procs] == [0, 0], outs
     for i in range(2):
         assert (tmp_path / f"out{i}" / "r.txt").read_text() == "3.0"
+
+
+SKETCH = {
+    "format": "hgsketch",
+    "version": 1,
+    "width": 1280,
+    "height": 720,
+    "frame": 10,
+    "camera": {"position": [0, 0.02, 0.8], "target": [0, 0, 0], "up": [0, 1, 0], "fov_deg": 30},
+    "strands": {"bang_c": [[640, 200], [642, 260], [650, 320]], "side_l1": [[560, 220], [520, 300]]},
+}
+SVG = (
+    '<svg xmlns="http://www.w3.org/2000/svg" width="1280" height="720" viewBox="0 0 1280 720">'
+    '<metadata id="hgsketch">{"format": "hgsketch", "version": 1, "width": 1280, "height": 720, "frame": 3, '
+    '"camera": {"position": [0, 0, 1], "target": [0, 0, 0], "up": [0, 1, 0], "fov_deg": 30}}</metadata>'
+    '<g transform="translate(2 3)"><path id="bang_c" d="M 640 200 C 641 230 645 260 650 320 L 655 340"/></g>'
+    '<path id="side_l1" d="m 560 220 l -40 80 q 5 5 10 20"/></svg>'
+)
+
+
+def _read_sketch(tmp, name, blob):
+    from hairgraph_nodes.sketch.load import read_sketch_file
+
+    p = tmp / name
+    p.write_bytes(blob)
+    return read_sketch_file(p, name, have_cameras=False)
+
+
+@settings(max_examples=600, deadline=3000, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(path=st.lists(st.integers(min_value=0, max_value=50), min_size=1, max_size=4), value=json_values)
+def test_mutated_sketch_files_load_or_fail_with_our_error(tmp_path, path, value):
+    doc = _mutate(SKETCH, path, value)
+    try:
+        _read_sketch(tmp_path, "k.sketch.json", json.dumps(doc).encode())
+    except HairgraphError:
+        pass
+
+
+@settings(max_examples=600, deadline=3000, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(cuts=st.lists(st.tuples(st.integers(0, len(SVG)), st.text(max_size=6)), min_size=1, max_size=4))
+def test_mutated_svg_sketches_load_or_fail_with_our_error(tmp_path, cuts):
+    text = SVG
+    for pos, ins in cuts:
+        text = text[:pos] + ins + text[pos + len(ins) :]
+    try:
+        _read_sketch(tmp_path, "k.svg", text.encode("utf-8", "surrogatepass"))
+    except HairgraphError:
+        pass
+
+
+def test_the_unmutated_sketches_load(tmp_path):
+    hdr, strands = _read_sketch(tmp_path, "k.sketch.json", json.dumps(SKETCH).encode())
+    assert set(strands) == {"bang_c", "side_l1"}
+    hdr, strands = _read_sketch(tmp_path, "k.svg", SVG.encode())
+    assert set(strands) == {"bang_c", "side_l1"} and hdr["frame"] == 3
+
+
+SVG_ATTRS = ["width", "height", "viewBox", "d", "transform", "id"]
+
+
+@settings(max_examples=800, deadline=3000, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(
+    attr=st.sampled_from(SVG_ATTRS),
+    value=st.text(alphabet="0123456789.-+eE ,MmLlCcQqZzHhVvAa()translatescalerotatematrix", max_size=24),
+)
+def test_svg_attribute_values_load_or_fail_with_our_error(tmp_path, attr, value):
+    import re
+    import warnings
+
+    text = re.sub(rf'{attr}="[^"]*"', f'{attr}="{value}"', SVG, count=1)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        try:
+            _read_sketch(tmp_path, "k.svg", text.encode())
+        except HairgraphError:
+            pass

@@ -132,7 +132,25 @@ def parse_path(d: str) -> np.ndarray:
 
 
 def read_svg(text: str) -> tuple[dict, dict | None]:
-    """(strands {lock_id: (P, 2) float64 pixels}, metadata dict or None) of an SVG document."""
+    """(strands {lock_id: (P, 2) float64 pixels}, metadata dict or None) of an SVG document.
+
+    Every malformed number, attribute or command is an SvgError naming it, never a
+    stray IndexError or ZeroDivisionError: the parser's own checks catch the common
+    cases with a precise message and this boundary turns whatever else a hostile file
+    finds into one clear error."""
+    try:
+        strands, meta = _read_svg(text)
+    except SvgError:
+        raise
+    except (ValueError, IndexError, ZeroDivisionError, OverflowError, TypeError, RecursionError) as e:
+        raise SvgError(f"malformed SVG ({type(e).__name__}: {e})") from None
+    for lock, pts in strands.items():
+        if len(pts) == 0 or not np.all(np.isfinite(pts)):
+            raise SvgError(f"path {lock!r} has no points or non-finite coordinates")
+    return strands, meta
+
+
+def _read_svg(text: str) -> tuple[dict, dict | None]:
     head = text[:4096].upper()
     if "<!DOCTYPE" in head or "<!ENTITY" in text.upper():
         raise SvgError("SVG with a DOCTYPE or entity declarations is refused")
@@ -146,7 +164,10 @@ def read_svg(text: str) -> tuple[dict, dict | None]:
     vb = root.get("viewBox")
     w, h = root.get("width"), root.get("height")
     if vb:
-        x0, y0, vw, vh = (float(v) for v in re.findall(_NUM, vb)[:4])
+        nums = [float(v) for v in re.findall(_NUM, vb)]
+        if len(nums) < 4 or not nums[2] > 0 or not nums[3] > 0:
+            raise SvgError(f"viewBox {vb[:40]!r} needs four numbers with a positive width and height")
+        x0, y0, vw, vh = nums[:4]
         sw = float(re.findall(_NUM, w)[0]) / vw if w else 1.0
         sh = float(re.findall(_NUM, h)[0]) / vh if h else 1.0
         top = np.array([[sw, 0, -x0 * sw], [0, sh, -y0 * sh], [0, 0, 1]])
