@@ -82,3 +82,36 @@ def test_a_worker_dying_mid_run_costs_a_retry_not_the_run(cluster, tmp_path):
     )
     assert marker.exists()  # a worker really died
     assert [o["value"] for o in out] == [i * i for i in range(8)]
+
+
+def test_wind_demo_on_a_two_worker_cluster_equals_the_local_run(cluster, tmp_path):
+    import json
+
+    from hairgraph.fileformat import load
+    from tests.conftest import ROOT
+
+    path = ROOT / "graphs" / "wind_demo.hgraph"
+    overrides = json.loads(path.read_text())["ui"]["test_overrides"]
+
+    def run(executor, out):
+        g = load(path)
+        for ref, value in overrides.items():
+            g.set(ref, value)
+        g.set("sim.chunk_designs", 2)  # several simulation tasks ...
+        g.set("toon.chunk_frames", 8)  # ... and several render tasks
+        ev = Evaluator(g, out_dir=out, executor=executor, disk=DiskCache(tmp_path / "cache") if executor else None)
+        res = ev.evaluate()
+        assert res.ok, res.errors
+        return res.outputs
+
+    local = run(None, tmp_path / "local")
+    remote = run(cluster, tmp_path / "remote")
+    for node, port, fields in [
+        ("sim", "db", ("points", "velocities", "boundary")),
+        ("transition", "animation", ("points", "boundary")),
+        ("toon", "frames", ("images",)),
+    ]:
+        for f in fields:
+            assert np.array_equal(getattr(local[node][port], f), getattr(remote[node][port], f)), (node, f)
+    a = (tmp_path / "local" / "wind_demo.mp4").stat().st_size
+    assert a > 0 and (tmp_path / "remote" / "wind_demo.mp4").exists()
