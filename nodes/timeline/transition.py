@@ -7,8 +7,9 @@ and, toward the next key, that key's unit plays into its own key frame (a unit h
 its first or last frame beyond its few frames). Between key frames k_i and k_(i+1) the
 two are blended with weight S(t), t = (frame - k_i) / (k_(i+1) - k_i), S from Eq. 4
 with the transition's c, in angle space so that every segment keeps its length. Before
-the first key and after the last the nearest unit plays out and settles (holds its
-end frame). The camera per frame comes from the camera track, whose length is the
+the first key the first unit holds its first frame; after the last key its unit plays
+out and the hair then settles back to the modelled style (the rest pose every design
+starts from) over ``settle_frames``, eased by the same S(t). The camera per frame comes from the camera track, whose length is the
 shot's.
 """
 
@@ -65,7 +66,40 @@ def assemble(units: DeformedUnits, n_frames: int, cs: list[float]):
     return pts, bnd, head
 
 
-@node("timeline.transition", version=1, category="Timeline")
+def rest_pose(model: HairModel) -> tuple[np.ndarray, np.ndarray]:
+    """The modelled style: centerline (K, L+1, 3) and boundary (K, L+1, 2, 3), float64."""
+    from scipy.spatial.transform import Rotation
+
+    K, L = model.n_locks, model.n_links
+    link = np.minimum(np.arange(L + 1), L - 1)
+    R = Rotation.from_quat(model.link_rotations.reshape(-1, 4)).as_matrix().reshape(K, L, 3, 3)
+    offsets = np.einsum("kjab,kjsb->kjsa", R[:, link], model.boundary_offsets)
+    return model.rest_points.astype(np.float64), model.rest_points[:, :, None, :] + offsets
+
+
+def settle(pts, bnd, head, units: DeformedUnits, model: HairModel, n_frames: int, settle_frames: int, c: float):
+    """After the last key's unit has played out (every lock past its unit's last frame),
+    ease from it to the rest pose over ``settle_frames`` with S(t). -> (pts, bnd, head)."""
+    if settle_frames <= 0:
+        return pts, bnd, head
+    F = units.points.shape[1]
+    start = int(units.key_frames[-1] + (F - 1 - units.key_offset[-1]).max())
+    t = np.arange(n_frames)
+    tau = np.clip((t - start) / float(settle_frames), 0.0, 1.0)
+    w = np.where(t > start, transition_s(tau, c), 0.0)
+    if not np.any(w > 0):
+        return pts, bnd, head
+    rest_p, rest_b = rest_pose(model)
+    K = pts.shape[1]
+    # the style rides on the head where the last unit left it (a head move stays made)
+    R, p = head[:, None, None, :3, :3], head[:, None, None, :3, 3]
+    rp = np.einsum("tkjab,kjb->tkja", np.broadcast_to(R, (n_frames, K, 1, 3, 3)), rest_p) + p
+    rb = np.einsum("tkjab,kjsb->tkjsa", np.broadcast_to(R, (n_frames, K, 1, 3, 3)), rest_b) + p[..., None, :]
+    pts2, bnd2 = blend_poses(pts, rp, bnd, rb, np.broadcast_to(w[:, None], (n_frames, K)))
+    return pts2, bnd2, head
+
+
+@node("timeline.transition", version=2, category="Timeline", migrations={1: lambda p: {**p, "settle_frames": 0}})
 class Transition:
     """Blend each key frame's unit into the next with S(t) (paper Eq. 4), into an Animation.
 
@@ -78,9 +112,12 @@ class Transition:
     model = In(HairModel, doc="the hair model: lock groups and thickness")
     c = Param(1.0, min=1e-3, max=1e3, scale="log", doc="Eq. 4: large: close to linear; small: close to a step")
     c_per_transition = Param([], kind="list", doc="c for each transition between consecutive keys (empty: c for all)")
+    settle_frames = Param(
+        24, min=0, max=100_000, doc="after the last key: frames to settle back to the style (0: hold)"
+    )
     animation = Out(Animation, doc="T frames of K locks, with the camera per frame")
 
-    def compute(self, units, camera, model, *, c, c_per_transition, ctx):
+    def compute(self, units, camera, model, *, c, c_per_transition, settle_frames, ctx):
         T = camera.n_frames
         kf = units.key_frames
         M = units.n_keys
@@ -104,6 +141,7 @@ class Transition:
             cs = [float(c)] * max(M - 1, 0)
         ctx.progress(0.0, f"{T} frames")
         pts, bnd, head = assemble(units, T, cs)
+        pts, bnd, head = settle(pts, bnd, head, units, model, T, settle_frames, cs[-1] if cs else float(c))
         ctx.progress(1.0)
         anim = Animation(
             points=pts.astype(np.float32),

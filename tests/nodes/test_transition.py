@@ -45,9 +45,15 @@ def test_blend_keeps_lengths_and_ends():
 
 
 class Model:
+    """Two locks of 2 links hanging straight down at rest (the style they settle to)."""
+
     lock_ids = ("a", "b")
     groups = ("bangs", "side")
     thickness = np.array([0.004, 0.005])
+    n_locks, n_links = 2, 2
+    rest_points = np.array([[[0, 0, 0], [0, -0.01, 0], [0, -0.02, 0]]] * 2, dtype=np.float64)
+    link_rotations = np.tile([0.0, 0.0, 0.0, 1.0], (2, 2, 1))  # local -y is already down
+    boundary_offsets = np.zeros((2, 3, 2, 3))
 
 
 def units():
@@ -86,7 +92,9 @@ def angle(p):
 
 def test_transition_places_blends_and_settles():
     u = units()
-    anim = Transition().compute(u, track(40), Model(), c=1.0, c_per_transition=[], ctx=EvalContext("t"))["animation"]
+    anim = Transition().compute(
+        u, track(40), Model(), c=1.0, c_per_transition=[], settle_frames=0, ctx=EvalContext("t")
+    )["animation"]
     assert anim.points.shape == (40, 2, 3, 3) and anim.points.dtype == np.float32
     assert anim.boundary.shape == (40, 2, 3, 2, 3) and anim.head_pose.shape == (40, 4, 4)
     assert anim.drawing.tolist() == list(range(40)) and anim.camera.n_frames == 40
@@ -108,12 +116,30 @@ def test_transition_places_blends_and_settles():
 
 def test_small_c_is_a_cut_and_per_transition_c():
     u = units()
-    anim = Transition().compute(u, track(40), Model(), c=1.0, c_per_transition=[1e-3], ctx=EvalContext("t"))[
-        "animation"
-    ]
+    anim = Transition().compute(
+        u, track(40), Model(), c=1.0, c_per_transition=[1e-3], settle_frames=0, ctx=EvalContext("t")
+    )["animation"]
     a = angle(anim.points.astype(np.float64))
     assert np.isclose(a[15, 0], 0.1, atol=2e-2) and np.isclose(a[25, 0], np.pi / 2, atol=2e-2)
     with pytest.raises(NodeInputError, match="c_per_transition"):
-        Transition().compute(u, track(40), Model(), c=1.0, c_per_transition=[1.0, 2.0], ctx=EvalContext("t"))
+        Transition().compute(
+            u, track(40), Model(), c=1.0, c_per_transition=[1.0, 2.0], settle_frames=0, ctx=EvalContext("t")
+        )
     with pytest.raises(NodeInputError, match="shot has 20 frames"):
-        Transition().compute(u, track(20), Model(), c=1.0, c_per_transition=[], ctx=EvalContext("t"))
+        Transition().compute(u, track(20), Model(), c=1.0, c_per_transition=[], settle_frames=0, ctx=EvalContext("t"))
+
+
+def test_after_the_last_key_the_hair_settles_back_to_its_style():
+    u = units()
+    anim = Transition().compute(
+        u, track(60), Model(), c=1.0, c_per_transition=[], settle_frames=10, ctx=EvalContext("t")
+    )["animation"]
+    a = angle(anim.points.astype(np.float64))
+    # the last unit plays out (its last frame shows at frame 30 + 2 - 2 = 30 for lock b, 32 for lock a) ...
+    assert np.allclose(a[32], [np.pi / 2 + 0.1, np.pi / 2 + 0.1], atol=1e-6)
+    # ... then eases to hanging straight down and stays there
+    assert np.allclose(a[42:], -np.pi / 2, atol=1e-9)
+    turn = np.diff(np.unwrap(a[32:43, 0]))  # the short way round, one direction, no overshoot
+    assert np.all(turn > 0) or np.all(turn < 0)
+    seg = np.linalg.norm(np.diff(anim.points.astype(np.float64), axis=2), axis=-1)
+    assert np.allclose(seg, 0.01, rtol=1e-6)
