@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from hairgraph import In, NodeInputError, Out, Param, node
+from hairgraph.limits import check_memory
 from hairgraph.types import Animation, HeadMesh
 from hairgraph.types.render import Frames, ThicknessMeshes
 
@@ -174,6 +175,11 @@ class Toon:
             all_faces = lock_faces.astype(np.int32)
 
         uniq, frame_image = np.unique(drawing, return_inverse=True)
+        check_memory(  # the frames, and one supersampled pass's buffers
+            len(uniq) * h * w * 3 + (w * s) * (h * s) * 64,
+            f"{len(uniq)} drawings of {w}x{h}",
+            "render fewer frames or smaller",
+        )
         common = {
             "width": w,
             "height": h,

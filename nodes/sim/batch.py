@@ -7,6 +7,7 @@ import math
 import numpy as np
 
 from hairgraph import In, NodeInputError, Out, Param, node
+from hairgraph.limits import check_memory
 from hairgraph.types import HairModel, ImpulseDesigns, MotionDB
 
 from ._chain_model import SimResult, check_stability
@@ -14,17 +15,6 @@ from ._database import batch_drive, batch_model, cut_units, estimate_bytes, unit
 
 FPS = 24.0
 MEMORY_LIMIT_BYTES = 16 << 30
-
-
-def _available_memory() -> int:
-    try:
-        with open("/proc/meminfo") as f:
-            for line in f:
-                if line.startswith("MemAvailable:"):
-                    return int(line.split()[1]) * 1024
-    except OSError:
-        pass
-    return MEMORY_LIMIT_BYTES
 
 
 @node("sim.batch", version=1, category="Simulation")
@@ -52,20 +42,30 @@ class SimBatch:
     db = Out(MotionDB, doc="S units x F frames x K locks")
 
     def compute(
-        self, model, impulses, *, duration, frames_per_unit, unit_stride, substep, precision, backend, chunk_designs, ctx
+        self,
+        model,
+        impulses,
+        *,
+        duration,
+        frames_per_unit,
+        unit_stride,
+        substep,
+        precision,
+        backend,
+        chunk_designs,
+        ctx,
     ):
         steps = max(1, round(1.0 / (FPS * substep)))
         dt = 1.0 / (FPS * steps)
         n_frames = int(round(duration * FPS))
         unit_starts(n_frames, frames_per_unit, unit_stride)  # refuse a too-short duration before any work
         D, K, L = impulses.n_designs, model.n_locks, model.n_links
-        need = estimate_bytes(D * K, L, n_frames)
-        avail = min(_available_memory(), MEMORY_LIMIT_BYTES)
-        if need > 0.8 * avail:
-            raise NodeInputError(
-                f"{D} designs x {K} locks x {n_frames} frames needs about {need / 2**30:.1f} GiB, "
-                f"more than the {0.8 * avail / 2**30:.1f} GiB this machine can give; use fewer designs or a shorter duration"
-            )
+        check_memory(
+            estimate_bytes(D * K, L, n_frames),
+            f"{D} designs x {K} locks x {n_frames} frames",
+            "use fewer designs or a shorter duration",
+            cap_bytes=MEMORY_LIMIT_BYTES,
+        )
         for name in ("link_lengths", "masses", "stiffness", "damping"):
             if not np.all(np.isfinite(getattr(model, name))):
                 raise NodeInputError(f"hair model: non-finite {name}")
@@ -105,7 +105,9 @@ class SimBatch:
             for a, b in zip(bounds[:-1], bounds[1:])
         ]
         parts = ctx.map(simulate_chunk, chunks, label="designs", message=f"{D * K} chains, {n_frames} frames ({use})")
-        sim = SimResult(**{k: np.concatenate([p[k] for p in parts]) for k in ("points", "velocities", "boundary", "head_pose")})
+        sim = SimResult(
+            **{k: np.concatenate([p[k] for p in parts]) for k in ("points", "velocities", "boundary", "head_pose")}
+        )
         ran = precision if use == "opencl" else "float64"
         if not (np.all(np.isfinite(sim.points)) and np.all(np.isfinite(sim.velocities))):
             raise NodeInputError("the simulation produced non-finite positions: a design's forces are too strong")

@@ -151,3 +151,11 @@ def test_frames_travel_through_the_cache_codec(default_frames):
     back = decode(encode(default_frames))
     assert isinstance(back, Frames) and np.array_equal(back.images, default_frames.images)
     assert np.array_equal(back.frame_image, default_frames.frame_image) and back.fps == 24.0
+
+
+def test_a_shot_beyond_the_machine_is_refused_with_an_estimate(scene, monkeypatch):
+    import hairgraph.limits
+
+    monkeypatch.setattr(hairgraph.limits, "available_memory", lambda: 64 << 20)  # a 64 MiB machine
+    with pytest.raises(NodeInputError, match="GiB"):
+        render(scene, width=4096, height=4096)
