@@ -72,15 +72,22 @@ def _context(device):
     return _CTX[key]
 
 
-def _program(ctx, device, real: str, lanes: int, n_links: int, forcing: bool, head: bool):
+def _program(ctx, device, real: str, lanes: int, n_links: int, forcing: bool, head: bool, midpoint: bool = False):
     import pyopencl as cl
 
     global last_build_seconds
-    key = (device.int_ptr, real, lanes, n_links, forcing, head)
+    key = (device.int_ptr, real, lanes, n_links, forcing, head, midpoint)
     if key in _PROGRAMS:
         last_build_seconds = 0.0
         return _PROGRAMS[key]
-    opts = [f"-DREAL={real}", f"-DW={lanes}", f"-DNL={n_links}", f"-DFORCING={int(forcing)}", f"-DHEAD={int(head)}"]
+    opts = [
+        f"-DREAL={real}",
+        f"-DW={lanes}",
+        f"-DNL={n_links}",
+        f"-DFORCING={int(forcing)}",
+        f"-DHEAD={int(head)}",
+        f"-DMIDPOINT={int(midpoint)}",
+    ]
     if real == "double":
         opts.append("-DUSE_FP64")
     t = time.perf_counter()
@@ -152,17 +159,21 @@ def simulate_opencl(
     progress=None,
     device=None,
     lanes: int | None = None,
+    scheme: str = "euler",
 ) -> SimResult:
     """The batch advanced on an OpenCL device; same contract as ``simulate_reference``.
 
     q0: (B, L, 4) float64, omega0: (B, L, 3) float64; precision "float32" or "float64" (the
     device must support fp64); lanes: chains per work item (SIMD lanes), default 16 for
     float32 and 8 for float64 (one AVX-512 register either way); device: a pyopencl Device,
-    default ``default_device()``. progress(fraction) is called after each frame's launch and
+    default ``default_device()``; scheme: "euler" (MuJoCo's Euler, HC16) or "midpoint" (no
+    energy drift, twice the cost), as ``_aba_reference.step``. progress(fraction) is called after each frame's launch and
     may raise to cancel. Returns a SimResult with float64 arrays (computed in `precision`).
     """
     import pyopencl as cl
 
+    if scheme not in ("euler", "midpoint"):
+        raise ValueError(f"scheme: expected 'euler' or 'midpoint', got {scheme!r}")
     check_run(model, drive, dt, steps_per_frame, n_frames)
     q, om = check_state(model, q0, omega0)
     if precision not in ("float32", "float64"):
@@ -179,7 +190,7 @@ def simulate_opencl(
     forcing = bool(np.any(drive.force != 0) or np.any(drive.drag != 0))
     head = bool(np.any(drive.head_rotation != 0) or np.any(drive.head_translation != 0))
     ctx, queue = _context(device)
-    prog = _program(ctx, device, real, lanes, L, forcing, head)
+    prog = _program(ctx, device, real, lanes, L, forcing, head, scheme == "midpoint")
     kernel = cl.Kernel(prog, "chain_steps")
 
     params = pack_params(model, drive, lanes, dtype)

@@ -62,6 +62,7 @@ def forward_dynamics(
     t: float = 0.0,
     implicit_dt: float = 0.0,
     external_forces: np.ndarray | None = None,
+    bias_omega: np.ndarray | None = None,
 ) -> np.ndarray:
     """Joint accelerations by the articulated-body algorithm.
 
@@ -70,6 +71,9 @@ def forward_dynamics(
     implicit_dt: s; solves ``(M + implicit_dt * C) omega_dot = tau - bias`` (0: the plain ABA).
     external_forces: (B, L, 3) float64 or None, extra world forces on each link's COM, N.
     Joint torques are ``-k rotvec(rest^-1 q) - c omega``, in the child frame.
+    bias_omega: (B, L, 3) float64 or None; the joint velocities at which the velocity-product
+    (Coriolis, centripetal, gyroscopic) terms and the drag are evaluated (None: omega). The
+    joint damping always acts on omega.
     Returns omega_dot: (B, L, 3) float64, rad/s^2, child frame.
     """
     B, L = model.n_chains, model.n_links
@@ -86,6 +90,7 @@ def forward_dynamics(
     wind = eg[:, None] * drive.wind_velocity
     eye = np.eye(3)
 
+    vb = omega if bias_omega is None else bias_omega
     # pass 1: velocities, bias terms, rigid inertias (root to tip)
     cw = np.empty((B, L, 3))
     cu = np.empty((B, L, 3))
@@ -100,11 +105,11 @@ def forward_dynamics(
             r = np.zeros((B, 3))
             r[:, 1] = -ll[:, i - 1]
             u = u - np.cross(r, w)
-        w = _mv(E[:, i], w) + omega[:, i]
+        w = _mv(E[:, i], w) + vb[:, i]
         u = _mv(E[:, i], u)
         Rw = Rw @ Rq[:, i]
-        cw[:, i] = np.cross(w, omega[:, i])
-        cu[:, i] = np.cross(u, omega[:, i])
+        cw[:, i] = np.cross(w, vb[:, i])
+        cu[:, i] = np.cross(u, vb[:, i])
         c = np.zeros((B, 3))
         c[:, 1] = -0.5 * ll[:, i]
         cx = _skew(c)
@@ -171,9 +176,35 @@ def forward_dynamics(
     return out
 
 
-def step(model: ChainBatch, drive: ChainDrive, q: np.ndarray, omega: np.ndarray, t: float, dt: float):
-    """One semi-implicit Euler step with implicit damping. -> (q, omega) at t + dt."""
+SCHEMES = ("euler", "midpoint")
+
+
+def step(
+    model: ChainBatch,
+    drive: ChainDrive,
+    q: np.ndarray,
+    omega: np.ndarray,
+    t: float,
+    dt: float,
+    scheme: str = "euler",
+):
+    """One semi-implicit Euler step with implicit damping. -> (q, omega) at t + dt.
+
+    scheme "euler": MuJoCo's Euler integrator (HC16): every force, the velocity-product
+    (Coriolis, centripetal, gyroscopic) terms included, at (q, omega); only the damping is
+    implicit. Those velocity-product terms do no work in the exact dynamics, but evaluated
+    explicitly they add or remove energy every step (O(dt^2) per step, a secular O(dt) drift
+    per simulated second: an undamped chain gains or loses tens of percent in 10 s).
+    scheme "midpoint": the velocity-product terms at the midpoint velocity
+    ``omega + dt/2 omega_dot`` (one predictor ABA, then the ABA again: twice the cost), the
+    rest as "euler"; an undamped chain then keeps its energy with no drift (symplectic
+    Euler's bounded O(dt w) oscillation remains). Not MuJoCo-compatible.
+    """
     wd = forward_dynamics(model, q, omega, drive=drive, t=t, implicit_dt=dt)
+    if scheme == "midpoint":
+        wd = forward_dynamics(model, q, omega, drive=drive, t=t, implicit_dt=dt, bias_omega=omega + 0.5 * dt * wd)
+    elif scheme != "euler":
+        raise ValueError(f"scheme: expected one of {SCHEMES}, got {scheme!r}")
     omega = omega + dt * wd
     q = qnormalize(qmul(q, qexp(dt * omega)))
     return q, omega
@@ -189,13 +220,18 @@ def simulate_reference(
     steps_per_frame: int,
     n_frames: int,
     progress=None,
+    scheme: str = "euler",
 ) -> SimResult:
     """Advance the batch n_frames * steps_per_frame steps of dt seconds, in float64.
 
     q0: (B, L, 4) float64, omega0: (B, L, 3) float64, the state at t = 0.
+    scheme: "euler" (default, MuJoCo's Euler integrator, HC16) or "midpoint" (velocity-product
+    terms at the midpoint velocity: no energy drift, twice the cost); see ``step``.
     progress: callable(fraction in (0, 1]) called after each frame; it may raise to cancel.
     Returns a SimResult with F = n_frames frames.
     """
+    if scheme not in SCHEMES:
+        raise ValueError(f"scheme: expected one of {SCHEMES}, got {scheme!r}")
     check_run(model, drive, dt, steps_per_frame, n_frames)
     q, om = check_state(model, q0, omega0)
     q0c = q.copy()
@@ -206,7 +242,7 @@ def simulate_reference(
     n = 0
     for f in range(n_frames):
         for _ in range(steps_per_frame):
-            q, om = step(model, drive, q, om, n * dt, dt)
+            q, om = step(model, drive, q, om, n * dt, dt, scheme)
             n += 1
         if not np.all(np.isfinite(om)):
             raise ValueError(f"simulation diverged in frame {f}: non-finite joint velocities")

@@ -463,18 +463,32 @@ def equilibrium_rest_rotations(model: ChainBatch, q_style: np.ndarray) -> np.nda
     return qnormalize(qmul(q, qexp(-phi)))
 
 
+# an underdamped mode needs dt * w below this: symplectic Euler's energy oscillation (~dt w / 2)
+# and phase error stay bounded, and the velocity-product terms (the twist rate times the bending
+# rates) stay resolved; measured on undamped 16-link locks, dt w = 0.35 diverges in 4 s
+UNDERDAMPED_DT_OMEGA = 0.25
+LIGHT_DAMPING_RATIO = 0.2  # modes below this damping ratio are held to UNDERDAMPED_DT_OMEGA
+
+
 def check_stability(model: ChainBatch, dt: float) -> None:
     """Refuse up front a model that the semi-implicit Euler step cannot integrate stably.
 
     Per link and per axis (bending x, twist y, bending z) the fastest joint mode is estimated
     as the link spinning about its centre of mass against the springs at both of its ends,
     alternating with its neighbours (Gershgorin bound: effective stiffness 2 (k_i + k_{i+1})
-    and effective damping 2 (c_i + c_{i+1})). For one such mode, semi-implicit Euler with
-    implicit damping, ``(I + dt c) w' = I w - dt k th``, ``th' = th + dt w'``, is stable iff
-    ``dt^2 k < 4 I + 2 dt c``. The twist axis of a thin rod has a tiny moment (m r^2 / 2); it is
-    handled by the implicit damping (the 2 dt c term), with no inertia floor, so a model with
-    a thin twist axis and too little damping is refused here rather than altered silently.
-    We require dt^2 k_eff <= 0.5 (4 I + 2 dt c_eff), a factor 2 margin for the nonlinear chain.
+    and effective damping 2 (c_i + c_{i+1})), with w0 = sqrt(k_eff / I) and damping ratio
+    z = c_eff / (2 sqrt(k_eff I)). Two bounds, both required:
+
+    1. linear stability: for one such mode, semi-implicit Euler with implicit damping,
+       ``(I + dt c) w' = I w - dt k th``, ``th' = th + dt w'``, is stable iff
+       ``dt^2 k < 4 I + 2 dt c``; we require dt^2 k_eff <= 0.5 (4 I + 2 dt c_eff), a factor 2
+       margin for the nonlinear chain. An overdamped mode (the thin twist axis of a hair link,
+       m r^2 / 2, with its damping) is handled by the implicit damping (the 2 dt c term).
+    2. resolution of the oscillating modes: a lightly damped mode (z < 0.2) needs
+       dt w0 <= UNDERDAMPED_DT_OMEGA (0.25): beyond it the oscillation is not resolved, and the
+       nonlinear velocity-product coupling of a fast twist with the bending (integrated
+       explicitly) diverges although the linear bound holds.
+
     dt: float, s. Raises ValueError with the chain, link, axis and the numbers.
     """
     if not (np.isfinite(dt) and dt > 0):
@@ -484,18 +498,29 @@ def check_stability(model: ChainBatch, dt: float) -> None:
     c_next = np.concatenate([c[:, 1:], np.zeros_like(c[:, :1])], axis=1)
     k_eff = (2.0 * (k + k_next))[..., None]
     c_eff = (2.0 * (c + c_next))[..., None]
+    inertia = model.inertias
     lhs = dt * dt * k_eff
-    rhs = 0.5 * (4.0 * model.inertias + 2.0 * dt * c_eff)
+    rhs = 0.5 * (4.0 * inertia + 2.0 * dt * c_eff)
     ratio = lhs / rhs
-    if np.any(ratio > 1.0):
-        b, i, a = (int(x) for x in np.unravel_index(np.argmax(ratio), ratio.shape))
+    w0 = np.sqrt(k_eff / inertia)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        zeta = np.where(k_eff > 0, c_eff / (2.0 * np.sqrt(k_eff * inertia)), np.inf)
+    under = np.where(zeta < LIGHT_DAMPING_RATIO, dt * w0 / UNDERDAMPED_DT_OMEGA, 0.0)
+    worst = np.maximum(ratio, under)
+    if np.any(worst > 1.0):
+        b, i, a = (int(x) for x in np.unravel_index(np.argmax(worst), worst.shape))
         axis = "xyz"[a]
-        freq = np.sqrt(k_eff[b, i, 0] / model.inertias[b, i, a])
+        freq = w0[b, i, a]
+        why = (
+            "need dt^2 k_eff <= 2 I + dt c_eff"
+            if ratio[b, i, a] >= under[b, i, a]
+            else f"a lightly damped mode (damping ratio {zeta[b, i, a]:.3g}) needs dt*w <= {UNDERDAMPED_DT_OMEGA}"
+        )
         raise ValueError(
             f"unstable: chain {b}, link {i}, {axis} axis: mode frequency ~{freq:.4g} rad/s (dt*w = "
-            f"{freq * dt:.3g}) with inertia {model.inertias[b, i, a]:.3g} kg m^2 and damping "
+            f"{freq * dt:.3g}) with inertia {inertia[b, i, a]:.3g} kg m^2 and damping "
             f"{c_eff[b, i, 0] / 2:.3g} N m s/rad cannot be integrated at dt = {dt:.4g} s "
-            f"(need dt^2 k_eff <= 2 I + dt c_eff); use a smaller dt, softer springs or more damping"
+            f"({why}); use a smaller dt, softer springs or more damping"
         )
     bk = model.boundary_stiffness
     if model.boundary_offsets is not None and bk < 0:

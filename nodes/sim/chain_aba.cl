@@ -3,7 +3,8 @@
 // Build options (set by _aba_opencl.py):
 //   -DREAL=float|double  -DW=1|2|4|8|16 (chains per work item, in SIMD lanes)
 //   -DNL=<links per chain>  -DFORCING=0|1 (external forces/wind)  -DHEAD=0|1 (moving head)
-//   -DUSE_FP64 when REAL=double
+//   -DUSE_FP64 when REAL=double  -DMIDPOINT=0|1 (scheme: 0 "euler" as MuJoCo, 1 "midpoint":
+//   the velocity-product terms at omega + dt/2 omega_dot from a predictor ABA, see _aba_reference.step)
 // Layout (structure of arrays, lanes innermost): chains are grouped W at a time; group g's
 // parameter p is at params[(g*NPARAM + p)*W + lane], its state value s at
 // state[(g*NSTATE + s)*W + lane]. The state is q (x,y,z,w) then omega (3) for every link.
@@ -271,13 +272,22 @@ __kernel void chain_steps(__global const REAL* restrict params, const REAL t0, c
     const V gamp = PCH(PC_GAMP), gom = PCH(PC_GFREQ), gph = PCH(PC_GPHASE);
 #endif
 
+#if MIDPOINT
+    V3 qdP[NL];  // the predictor's joint accelerations
+#define NIT 2
+#else
+#define NIT 1
+#endif
     for (int n = 0; n < nsteps; ++n) {
         const REAL t = t0 + (REAL)n * dt;
         // ---- the moving base at time t
-        V3 w, u, aw, au;
-        M3 Rw;
+        V3 w0, u0, aw0, au0;
+        M3 Rw0;
         V3 proot;
-        base_state(t, hrot, htr, rxe, pivot, e, hstart, hdur, grav, root, &Rw, &w, &u, &aw, &au, &proot);
+        base_state(t, hrot, htr, rxe, pivot, e, hstart, hdur, grav, root, &Rw0, &w0, &u0, &aw0, &au0, &proot);
+        for (int it = 0; it < NIT; ++it) {
+        V3 w = w0, u = u0, aw = aw0, au = au0;
+        M3 Rw = Rw0;
 #if FORCING
         V xe = (t - fstart) / SEL(fdur, (V)K(1), fdur <= K(0));
         V sx = sinpi(xe);
@@ -298,7 +308,11 @@ __kernel void chain_steps(__global const REAL* restrict params, const REAL t0, c
             for (int a = 0; a < 3; ++a)
                 for (int b = 0; b < 3; ++b) E.a[3 * a + b] = R.a[3 * b + a];
             Es[i] = E;
+#if MIDPOINT
+            const V3 om = it ? add3(ws[i], scl3((V)(K(0.5) * dt), qdP[i])) : ws[i];
+#else
             const V3 om = ws[i];
+#endif
             w = add3(mv(E, w), om);
             u = mv(E, u);
             cwS[i] = cross3(w, om);
@@ -426,6 +440,12 @@ __kernel void chain_steps(__global const REAL* restrict params, const REAL t0, c
             au = add3(mv(E, au), cuS[i]);
             const V3 qdd = sub3(DuS[i], add3(mv(DAS[i], aw), mv(DBS[i], au)));
             aw = add3(aw, qdd);
+#if MIDPOINT
+            if (it == 0) {
+                qdP[i] = qdd;
+                continue;
+            }
+#endif
             const V3 om = add3(ws[i], scl3((V)dt, qdd));
             ws[i] = om;
             V4 qn = qmul(qs[i], qexp3(scl3((V)dt, om)));
@@ -433,6 +453,7 @@ __kernel void chain_steps(__global const REAL* restrict params, const REAL t0, c
             qn.x *= inv; qn.y *= inv; qn.z *= inv; qn.w *= inv;
             qs[i] = qn;
         }
+        }  // it
     }
     for (int i = 0; i < NL; ++i) {
         const int sb = g * NSTATE + 7 * i;

@@ -68,6 +68,21 @@ def forced_drive(B, L, seed=1):
 # ---------------------------------------------------------------------------- Pinocchio
 
 
+def _pin_model(pin, model, b):
+    pm = pin.Model()
+    parent = 0
+    for i in range(model.n_links):
+        pos = model.root_positions[b] if i == 0 else np.array([0, -model.link_lengths[b, i - 1], 0])
+        jid = pm.addJoint(parent, pin.JointModelSpherical(), pin.SE3(np.eye(3), pos), f"j{i}")
+        com = np.array([0, -model.link_lengths[b, i] / 2, 0])
+        pm.appendBodyToJoint(
+            jid, pin.Inertia(model.masses[b, i], com, np.diag(model.inertias[b, i])), pin.SE3.Identity()
+        )
+        parent = jid
+    pm.gravity.linear = model.gravity
+    return pm
+
+
 @pytest.mark.parametrize("L", [16, 32])
 @pytest.mark.parametrize("implicit_dt", [0.0, DT])
 def test_forward_dynamics_matches_pinocchio(L, implicit_dt):
@@ -148,56 +163,73 @@ def chain_energy(model, q, omega):
     return (ke + pe).sum(-1)
 
 
-def energy_model(B, L, k):
-    # links with an isotropic inertia and springs stiff enough that gravity bends each joint
-    # by ~0.2 rad: an undamped limp thin rope whips (tip speeds grow without bound) and no
-    # fixed-step explicit scheme keeps its energy; that case is refused or reported as diverged
-    ll = np.full((B, L), 0.03)
-    m = np.full((B, L), 3e-4)
-    inertia = np.stack([m * ll**2 / 12, m * ll**2 / 12, m * ll**2 / 12], -1)
+def lock_model(B, L, length, radius, k, density=0.02):
+    """An undamped lock: solid-cylinder links (as hair.build_strands), realistic twist inertia m r^2/2."""
+    ll = np.full((B, L), length)
+    m = density * ll
+    ixx = m * (3 * radius**2 + ll**2) / 12
+    inertia = np.stack([ixx, 0.5 * m * radius**2, ixx], -1)
     return ChainBatch(
         ll, m, inertia, np.full((B, L), k), np.zeros((B, L)), np.tile([0, 0, 0, 1.0], (B, L, 1)),
         np.zeros((B, 3)), np.array([0, -9.81, 0]),
     )  # fmt: skip
 
 
-def _energy_drift(sim, B, L, k, dt, frames, spf, **kw):
-    model = energy_model(B, L, k)
+def _energy_drift(sim, model, dt, frames, spf, scale, **kw):
+    """Max |E - E0| and |mean E(last 20 frames) - mean E(first 20)|, both over the swing energy."""
+    B, L = model.n_chains, model.n_links
     rng = np.random.default_rng(3)
-    q0 = qexp(rng.normal(size=(B, L, 3)) * 0.1)
+    q0 = qexp(rng.normal(size=(B, L, 3)) * scale)  # bend and twist every joint
     w0 = np.zeros((B, L, 3))
     res = sim(model, ChainDrive.none(B, L), q0, w0, dt=dt, steps_per_frame=spf, n_frames=frames, **kw)
+    assert res.times[-1] == pytest.approx(10.0)  # 10 simulated seconds
     e0 = chain_energy(model, q0, w0)
     e = np.stack([chain_energy(model, res.q[:, f], res.omega[:, f]) for f in range(frames)], 1)
     # scale: the energy that can slosh between kinetic and potential
-    swing = e0 - np.array([chain_energy(model, np.tile([0, 0, 0, 1.0], (B, L, 1)), w0)[b] for b in range(B)])
+    swing = e0 - chain_energy(model, np.tile([0, 0, 0, 1.0], (B, L, 1)), w0)
     rel = np.abs(e - e0[:, None]) / np.abs(swing)[:, None]
     drift = np.abs(e[:, -20:].mean(1) - e[:, :20].mean(1)) / np.abs(swing)
     return rel.max(), drift.max()
 
 
-@pytest.mark.xfail(
-    reason="open: the HC16 scheme (MuJoCo-Euler: velocity-product/gyroscopic terms explicit) adds energy to "
-    "undamped chains; a single undamped link on a spring drifts ~25% in 2 s even at dt=1/9600, diverges at 1/1200",
-    strict=False,
-)
+def test_energy_function_matches_pinocchio():
+    pin = pytest.importorskip("pinocchio")
+    model = random_batch(2, 5, seed=2)
+    rng = np.random.default_rng(0)
+    q = qexp(rng.normal(size=(2, 5, 3)) * 0.5)
+    w = rng.normal(size=(2, 5, 3))
+    e = chain_energy(model, q, w)
+    for b in range(2):
+        pm = _pin_model(pin, model, b)
+        d = pm.createData()
+        ke = pin.computeKineticEnergy(pm, d, q[b].ravel(), w[b].ravel())
+        pe = pin.computePotentialEnergy(pm, d, q[b].ravel())
+        phi = qlog(qmul(qconj(model.rest_rotations[b]), q[b]))
+        spring = 0.5 * (model.stiffness[b] * (phi**2).sum(-1)).sum()
+        assert abs(e[b] - (ke + pe + spring)) < 1e-12 * abs(ke), (e[b], ke + pe + spring)
+
+
 def test_undamped_chain_keeps_energy_numpy():
-    # 10 simulated seconds, short chains so that the numpy loop stays fast
-    rel, drift = _energy_drift(simulate_reference, 2, 2, 2e-4, 1 / 600, 240, 25)
+    # a limp 16 cm lock in 2 links, 5 mm thick (twist inertia m r^2/2), swinging under gravity;
+    # fastest mode ~30 rad/s, so dt w ~ 0.02 and symplectic Euler's energy oscillation is < 1%
+    model = lock_model(2, 2, 0.08, 5e-3, 5e-6)
+    rel, drift = _energy_drift(simulate_reference, model, 1 / 1600, 200, 80, 0.3, scheme="midpoint")
     print(f"numpy energy error {rel:.3g}, drift {drift:.3g}")
-    assert rel < 0.01 and drift < 0.005
+    assert rel < 0.01 and drift < 0.002
 
 
 @needs_cl
-@pytest.mark.xfail(
-    reason="open: the HC16 scheme (MuJoCo-Euler: velocity-product/gyroscopic terms explicit) adds energy to "
-    "undamped chains; a single undamped link on a spring drifts ~25% in 2 s even at dt=1/9600, diverges at 1/1200",
-    strict=False,
-)
 def test_undamped_chain_keeps_energy_opencl():
-    rel, drift = _energy_drift(simulate_opencl, 4, 4, 2e-4, 1 / 1200, 240, 50, precision="float64")
+    # an 8 cm lock in 4 links of 2 cm, 3 mm thick, springs 2e-4 N m/rad: twist mode ~670 rad/s
+    # (the stiff one), bending ~240 rad/s; dt = 1/19200 s puts dt w at 0.035
+    model = lock_model(4, 4, 0.02, 3e-3, 2e-4)
+    rel, drift = _energy_drift(simulate_opencl, model, 1 / 19200, 240, 800, 0.1, precision="float64", scheme="midpoint")
     print(f"opencl f64 4-link energy error {rel:.3g}, drift {drift:.3g}")
-    assert rel < 0.01 and drift < 0.005
+    assert rel < 0.01 and drift < 0.002
+    # the cause of the drift: MuJoCo's Euler (velocity-product terms explicit) on the same chain
+    rel_e, drift_e = _energy_drift(simulate_opencl, model, 1 / 19200, 240, 800, 0.1, precision="float64")
+    print(f"  with scheme='euler': energy error {rel_e:.3g}, drift {drift_e:.3g}")
+    assert drift_e > 0.05
 
 
 def test_equilibrium_rest_rotations_hold_the_style():
@@ -336,6 +368,16 @@ def test_check_stability_accepts_hc16_refuses_unstable():
     with pytest.raises(ValueError, match="unstable"):
         simulate_reference(model, d, np.tile([0, 0, 0, 1.0], (4, 16, 1)), np.zeros((4, 16, 3)), dt=1 / 10,
                            steps_per_frame=1, n_frames=1)  # fmt: skip
+
+
+def test_check_stability_refuses_unresolved_light_modes():
+    # the undamped lock of the energy test: twist ~670 rad/s, accepted where dt w <= 0.25
+    model = lock_model(2, 4, 0.02, 3e-3, 2e-4)
+    check_stability(model, 1 / 4800)  # dt w = 0.14
+    with pytest.raises(ValueError, match="y axis.*lightly damped"):
+        check_stability(model, 1 / 1200)  # dt w = 0.56: linearly stable, but diverges
+    # the same lock with hair-like damping is overdamped at link scale and accepted at 1/1200
+    check_stability(ChainBatch(**{**model.__dict__, "damping": np.full((2, 4), 1e-4)}), 1 / 1200)
 
 
 def test_non_finite_inputs_are_refused():
