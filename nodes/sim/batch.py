@@ -38,6 +38,11 @@ class SimBatch:
     substep = Param(1 / 1200, min=1e-5, max=1 / 240, scale="log", unit="s", doc="integration step")
     precision = Param("float32", choices=("float32", "float64"), doc="simulation precision (OpenCL)")
     backend = Param("auto", choices=("auto", "opencl", "numpy"), doc="auto: OpenCL when a device exists")
+    scheme = Param(
+        "euler",
+        choices=("euler", "midpoint"),
+        doc="euler: MuJoCo's semi-implicit Euler; midpoint: velocity terms at the midpoint, no energy drift, 2x cost",
+    )
     chunk_designs = Param(32, min=1, max=100_000, doc="designs per chunk of work (a task on a cluster)")
     db = Out(MotionDB, doc="S units x F frames x K locks")
 
@@ -52,6 +57,7 @@ class SimBatch:
         substep,
         precision,
         backend,
+        scheme,
         chunk_designs,
         ctx,
     ):
@@ -101,6 +107,7 @@ class SimBatch:
                 "n_frames": n_frames,
                 "backend": use,
                 "precision": precision,
+                "scheme": scheme,
             }
             for a, b in zip(bounds[:-1], bounds[1:])
         ]
@@ -146,7 +153,12 @@ def simulate_chunk(chunk: dict) -> dict:
         (C, N, 4, 4), float64 arrays; the same bits whichever process runs it
     """
     model, drive, q0 = chunk["model"], chunk["drive"], chunk["q0"]
-    kwargs = {"dt": chunk["dt"], "steps_per_frame": chunk["steps"], "n_frames": chunk["n_frames"]}
+    kwargs = {
+        "dt": chunk["dt"],
+        "steps_per_frame": chunk["steps"],
+        "n_frames": chunk["n_frames"],
+        "scheme": chunk.get("scheme", "euler"),
+    }
     omega0 = np.zeros(q0.shape[:-1] + (3,))
     try:
         with np.errstate(over="ignore", invalid="ignore"):  # divergence is reported, not warned

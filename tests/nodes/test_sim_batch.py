@@ -97,3 +97,11 @@ def test_absurd_forces_are_refused_up_front(hair):
     imp = designs([{"kind": "force", "direction": [0, 0, 1], "magnitude": 1000.0, "start": 0.0, "duration": 0.2}])
     with pytest.raises(NodeInputError, match="times its weight"):
         simulate(hair, imp)
+
+
+def test_the_midpoint_scheme_is_a_choice_of_the_node(hair):
+    imp = designs([{"kind": "wind", "direction": [1, 0, 0], "magnitude": 3.0}])
+    a = simulate(hair, imp, scheme="euler")
+    b = simulate(hair, imp, scheme="midpoint")
+    assert a.points.shape == b.points.shape and np.all(np.isfinite(b.points))
+    assert 0 < np.abs(a.points - b.points).max() < 0.02  # the same motion, integrated differently
