@@ -16,6 +16,8 @@ from pathlib import Path
 from .errors import Cancelled, NodeInputError, ParamError
 from .schema import check_relative_path
 
+FINGERPRINT_HASH_LIMIT = 64 << 20
+
 
 class EvalContext:
     """Per-node view of one evaluation."""
@@ -94,6 +96,29 @@ class EvalContext:
             raise NodeInputError("no file given")
         p = Path(os.path.expanduser(path))
         return p if p.is_absolute() else (self.base_dir / p)
+
+    def file_fingerprint(self, path: str) -> dict:
+        """Outside state of an input file for a node's ``fingerprint``: its size and mtime,
+        and the SHA-256 of its content when it is under 64 MiB. The content, not the
+        absolute path, so a moved file or another worker's copy reuses the cache."""
+        try:
+            p = self.resolve_input(path)
+            st = p.stat()
+        except (OSError, NodeInputError):
+            return {"missing": str(path)}
+        fp = {"size": st.st_size, "mtime_ns": st.st_mtime_ns}
+        if st.st_size <= FINGERPRINT_HASH_LIMIT:
+            import hashlib
+
+            h = hashlib.sha256()
+            try:
+                with p.open("rb") as f:
+                    for block in iter(lambda: f.read(1 << 20), b""):
+                        h.update(block)
+                fp["sha256"] = h.hexdigest()
+            except OSError:
+                pass
+        return fp
 
     def output_path(self, relative: str) -> Path:
         """A path under the run's --out folder; anything else is refused."""

@@ -11,8 +11,6 @@ spring from the parameters.
 
 from __future__ import annotations
 
-import hashlib
-
 import numpy as np
 from scipy.spatial.transform import Rotation
 
@@ -22,8 +20,6 @@ from hairgraph.types import HairModel, HeadMesh
 from ..mesh._surface import closest_points, smooth_normals_at
 from ._catmull_rom import arc_length_table, catmull_rom_dense, sample_at_fraction
 from ._layout import BUILTIN_LAYOUTS, LAYOUTS, LockSpec, parse_layout
-
-HASH_LIMIT = 64 * 1024 * 1024
 
 
 def _read_layout(path: str, ctx) -> tuple[str, str]:
@@ -214,15 +210,7 @@ class BuildStrands:
         if path in BUILTIN_LAYOUTS:
             f = LAYOUTS / BUILTIN_LAYOUTS[path]
             return {"builtin": path, "size": f.stat().st_size if f.is_file() else None}
-        try:
-            p = ctx.resolve_input(path)
-            st = p.stat()
-        except (OSError, NodeInputError):
-            return {"missing": path}
-        fp = {"size": st.st_size, "mtime_ns": st.st_mtime_ns}
-        if st.st_size <= HASH_LIMIT:
-            fp["sha256"] = hashlib.sha256(p.read_bytes()).hexdigest()
-        return fp
+        return ctx.file_fingerprint(path)
 
     def compute(
         self,

@@ -9,7 +9,6 @@ are named ``builtin:NAME``.
 
 from __future__ import annotations
 
-import hashlib
 from pathlib import Path
 
 import numpy as np
@@ -21,7 +20,6 @@ ASSETS = Path(__file__).resolve().parent / "assets"
 BUILTIN_HEADS = {"builtin:head": "head.ply", "builtin:head2": "head2.ply"}
 EXTENSIONS = (".obj", ".ply", ".glb", ".gltf", ".stl", ".off")
 UNITS = {"m": 1.0, "cm": 0.01, "mm": 0.001, "in": 0.0254}
-HASH_LIMIT = 64 * 1024 * 1024  # hash the content of files up to this size
 
 # Rotations taking the file's up axis to +y. "z" is the Blender / 3ds Max convention
 # (x right, y into the screen, z up), mapped as glTF exporters do: (x, y, z) -> (x, z, -y),
@@ -42,14 +40,6 @@ FRONT_ROTATIONS = {
     "+x": np.array([[0.0, 0, -1], [0, 1, 0], [1, 0, 0]]),
     "-x": np.array([[0.0, 0, 1], [0, 1, 0], [-1, 0, 0]]),
 }
-
-
-def _file_digest(p: Path) -> str:
-    h = hashlib.sha256()
-    with p.open("rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
 
 
 def _read_mesh(p: Path, label: str) -> tuple[np.ndarray, np.ndarray]:
@@ -110,17 +100,7 @@ class LoadHead:
             # size catches an asset regenerated without one.
             asset = ASSETS / BUILTIN_HEADS[path]
             return {"builtin": path, "size": asset.stat().st_size if asset.is_file() else None}
-        try:
-            p = ctx.resolve_input(path)
-            st = p.stat()
-        except (OSError, NodeInputError):
-            return {"missing": path}
-        fp = {"size": st.st_size, "mtime_ns": st.st_mtime_ns}
-        if st.st_size <= HASH_LIMIT:
-            # Content, not the absolute path, so a moved file or another worker's copy
-            # of it reuses the cache.
-            fp["sha256"] = _file_digest(p)
-        return fp
+        return ctx.file_fingerprint(path)
 
     def compute(self, *, path: str, unit: str, up_axis: str, front_axis: str, recenter: bool, ctx) -> dict:
         if path.startswith("builtin:"):

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import hashlib
-
 from hairgraph import NodeInputError, Out, Param, node
 from hairgraph.types import MotionDB
 
@@ -19,11 +17,7 @@ class LoadDB:
     db = Out(MotionDB, doc="S units x F frames x K locks")
 
     def fingerprint(self, params, ctx):
-        p = ctx.resolve_input(params["file"])
-        try:
-            return hashlib.sha256(p.read_bytes()).hexdigest()
-        except OSError:
-            return None
+        return ctx.file_fingerprint(params["file"])
 
     def compute(self, *, file, ctx):
         p = ctx.resolve_input(file)
