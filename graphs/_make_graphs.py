@@ -185,6 +185,17 @@ def pipeline(g, head, layout, sketch_paths, *, name, database=SIDE_WIND, camera=
         wires += [("sketches.keys", "track.keys")]
     for a, b in wires:
         g.connect(a, b)
+    # Where the editor draws each node: the model and the database, the sketches and the
+    # match on top; the shot, its rendering and exports below (columns of 240, rows of 150).
+    grid = {
+        "head": (0, 0), "strands": (1, 0), "sim": (2, 0), "project": (3, 0), "find": (4, 0), "deform": (5, 0),
+        "impulses": (1, 1), "camera": (0, 2), "sketches": (1, 2), "track": (2, 2),
+        "transition": (0, 3.3), "twos": (1, 3.3), "thickness": (2, 3.3), "toon": (3, 3.3), "frames": (4, 3.3),
+        "video": (5, 3.3), "svg": (2, 4.4), "usd": (3, 4.4),
+    }  # fmt: skip
+    for nid, (col, row) in grid.items():
+        if nid in g.nodes:
+            g.set_ui(nid, pos=[240.0 * col, 150.0 * row])
     # tests/test_example_graphs.py runs every example with these (a small database, small frames)
     g.ui["test_overrides"] = {
         "impulses.grid_directions": 4,

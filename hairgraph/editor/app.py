@@ -16,7 +16,7 @@ import os
 import time
 from pathlib import Path
 
-from PySide6.QtCore import QEventLoop, QPointF, QSettings, QStandardPaths, Qt, QTimer, Signal
+from PySide6.QtCore import QEventLoop, QPointF, QSettings, QStandardPaths, Qt, QTimer, Signal, Slot
 from PySide6.QtGui import QAction, QGuiApplication, QKeySequence
 from PySide6.QtWidgets import (
     QApplication,
@@ -37,7 +37,7 @@ from hairgraph.graph import Graph
 from hairgraph.registry import default_registry
 
 from . import theme
-from .canvas import GraphScene, GraphView, NodeItem, _short_seconds
+from .canvas import GraphScene, GraphView, _short_seconds
 from .params import ParamPanel
 from .search import NodeSearch
 from .undo import Document
@@ -103,7 +103,7 @@ class MainWindow(QMainWindow):
 
         self.doc.changed.connect(self._on_graph_change)
         self.doc.reset.connect(self._on_reset)
-        self.doc.undo.cleanChanged.connect(lambda _c: self._update_title())
+        self.doc.undo.cleanChanged.connect(self._on_clean_changed)
         self.scene.selectionChanged.connect(self._on_selection)
         self.scene.message.connect(self.show_message)
         self.panel.message.connect(self.show_message)
@@ -141,7 +141,7 @@ class MainWindow(QMainWindow):
             self.d_key = self._dock("Key frame", self.keyframe_viewer, Qt.BottomDockWidgetArea, "keyframe")
             self.tabifyDockWidget(self.d_match, self.d_key)
             self.viewer_docks.append(self.d_key)
-        self.resizeDocks([self.d_params, self.d_frames], [340, 520], Qt.Horizontal)
+        self.resizeDocks([self.d_params, self.d_frames], [390, 470], Qt.Horizontal)
         self.resizeDocks([self.d_curve], [230], Qt.Vertical)
 
     def _act(self, text, slot, shortcut=None, tip=""):
@@ -163,6 +163,10 @@ class MainWindow(QMainWindow):
         self.a_undo.setShortcut(QKeySequence.Undo)
         self.a_redo = self.doc.undo.createRedoAction(self, "&Redo")
         self.a_redo.setShortcut(QKeySequence.Redo)
+        # The stack renames these to "Undo connect a.b -> c.d": right for the menu, too
+        # wide for the toolbar, which shows the short icon text.
+        self.a_undo.setIconText("Undo")
+        self.a_redo.setIconText("Redo")
         self.a_copy = A("&Copy", self.copy, QKeySequence.Copy)
         self.a_paste = A("&Paste", self.paste, QKeySequence.Paste)
         self.a_dup = A("&Duplicate", self.duplicate, "Ctrl+D")
@@ -272,7 +276,16 @@ class MainWindow(QMainWindow):
         return self.doc.graph
 
     def is_dirty(self) -> bool:
-        return self.force_dirty or not self.doc.undo.isClean()
+        try:
+            return self.force_dirty or not self.doc.undo.isClean()
+        except RuntimeError:  # the stack emits cleanChanged while it is being destroyed
+            return self.force_dirty
+
+    @Slot(bool)
+    def _on_clean_changed(self, _clean: bool):
+        # A bound slot (not a lambda): Qt drops it when the window dies, while the stack
+        # may still emit this during its own destruction.
+        self._update_title()
 
     def _update_title(self):
         name = Path(self.graph.path).name if self.graph.path else "untitled"
@@ -299,6 +312,7 @@ class MainWindow(QMainWindow):
             return None
         rp = self.recovery_path()
         try:
+            rp.parent.mkdir(parents=True, exist_ok=True)
             atomic_write_bytes(rp, dumps(self.graph).encode())
         except OSError as e:
             self.show_message(f"autosave failed: {e}")
@@ -459,6 +473,10 @@ class MainWindow(QMainWindow):
             pos = self.view.scene_centre()
         if isinstance(pos, QPointF):
             pos = (pos.x() - 95, pos.y() - 40)
+        # Never drop a node exactly on another one: step down-right until the spot is free.
+        taken = {(round(i.pos().x()), round(i.pos().y())) for i in self.scene.items_by_id.values()}
+        while (round(pos[0]), round(pos[1])) in taken:
+            pos = (pos[0] + 40, pos[1] + 40)
         try:
             nid = self.doc.add_node(type_id, pos, params or {})
         except HairgraphError as e:
@@ -705,7 +723,8 @@ class MainWindow(QMainWindow):
             self.status_label.setText("evaluation cancelled")
         else:
             self.status_label.setText(f"evaluation error: {status}")
-        self.evaluated.emit(status)
+        if not self._eval_timer.isActive():  # else a newer job is about to start: wait for it
+            self.evaluated.emit(status)
 
     # selection & viewers ------------------------------------------------------------
     def selected_node(self) -> str | None:
@@ -773,6 +792,8 @@ def run(args) -> int:
     if shot:
         os.environ.setdefault("HAIRGRAPH_EDITOR_QUIET", "1")
     win = MainWindow()
+    if shot:
+        win.resize(1920, 1200)  # room for the canvas and every viewer in one picture
     if args.file:
         if not Path(args.file).exists():
             import sys
@@ -790,6 +811,11 @@ def run(args) -> int:
     if shot:
         QApplication.processEvents()
         ok = win.screenshot(shot)
+        import sys
+
+        for nid, (state, _text, reason) in sorted(win.states.items()):
+            if state == "failed":  # a bug report wants to know what the picture is missing
+                sys.stderr.write(f"hairgraph: node {nid!r} failed: {reason}\n")
         win.force_dirty = False
         win.doc.undo.setClean()
         win.close()

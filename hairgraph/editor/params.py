@@ -44,11 +44,9 @@ INT_LIMIT = 2**31 - 1
 
 
 def _decimals(p: Param) -> int:
-    lo = p.min if p.min is not None else None
-    span = [abs(v) for v in (p.min, p.max, p.default if isinstance(p.default, (int, float)) else None) if v]
-    small = min([v for v in span if v > 0], default=1.0)
-    d = 3 if small >= 1 else min(8, 3 + int(math.ceil(-math.log10(small))))
-    return d if lo is None or lo >= 0 or d > 3 else d
+    """Enough decimals for three significant digits of the default (or the step)."""
+    ref = p.step or (abs(p.default) if isinstance(p.default, (int, float)) and p.default else 1.0)
+    return max(2, min(8, 2 + int(math.ceil(-math.log10(ref))))) if ref < 1 else 3
 
 
 class ParamWidget(QWidget):
@@ -86,7 +84,7 @@ class ParamWidget(QWidget):
         w.setKeyboardTracking(False)  # apply when a typed number is complete, not per key
         if p.unit:
             w.setSuffix(f" {p.unit}")
-        w.setMinimumWidth(90)
+        w.setMinimumWidth(110)
         return w
 
     def _float_step(self) -> float:

@@ -87,10 +87,11 @@ def draw(
     head_vertices: np.ndarray | None = None,
     head_faces: np.ndarray | None = None,
     locks: list[Lock] = (),
-    head_colour: QColor = QColor(214, 190, 170),
+    head_colour: QColor | None = None,
     outline: bool = True,
 ):
     """Draw the head and locks into ``p`` over a (width x height) pixel area at (0, 0)."""
+    head_colour = head_colour or QColor(214, 190, 170)
     p.setRenderHint(QPainter.Antialiasing)
     items = []  # (depth, kind, payload)
     r, u, f = cam.basis()

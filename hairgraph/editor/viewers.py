@@ -99,8 +99,9 @@ def model_boundary(m) -> np.ndarray:
     K, L1 = m.rest_points.shape[:2]
     L = L1 - 1
     idx = np.minimum(np.arange(L1), L - 1)
-    rots = m.link_rotations[:, idx].reshape(-1, 4)
-    off = m.boundary_offsets.reshape(K * L1, 2, 3)
+    # Copies: cached wire values are read-only and scipy wants writable buffers.
+    rots = np.array(m.link_rotations[:, idx].reshape(-1, 4))
+    off = np.array(m.boundary_offsets.reshape(K * L1, 2, 3))
     R = Rotation.from_quat(rots)
     world = np.stack([R.apply(off[:, 0]), R.apply(off[:, 1])], axis=1).reshape(K, L1, 2, 3)
     return m.rest_points[:, :, None, :] + world
@@ -149,6 +150,7 @@ class SceneView(QWidget):
     clicked = Signal(float, float, object)  # u, v pixels, QMouseEvent
     dragged = Signal(float, float, object)
     released = Signal(float, float, object)
+    camera_changed = Signal()
 
     def __init__(self, parent=None):
         super().__init__(parent)
@@ -163,6 +165,8 @@ class SceneView(QWidget):
         self.overlay = None  # callable(painter, to_widget) drawing on top
         self.note = ""
         self.interactive_orbit = True
+        self.left_orbits = True  # tools use the left button to edit: they orbit with middle / Alt
+        self.backdrop = None  # QImage under everything (a sketch), stretched to the image plane
         self._last = None
         self.setMinimumSize(200, 160)
         self.setMouseTracking(False)
@@ -199,6 +203,8 @@ class SceneView(QWidget):
         if self.head is not None:
             verts = render2d.transform(np.asarray(self.head.vertices, float), self.pose)
             faces = np.asarray(self.head.faces)
+        if self.backdrop is not None:
+            p.drawImage(QRectF(0, 0, iw, ih), self.backdrop)
         render2d.draw(p, iw, ih, self.camera(), verts, faces, self.locks)
         if self.overlay is not None:
             self.overlay(p)
@@ -238,17 +244,18 @@ class SceneView(QWidget):
             self.elevation = max(-85.0, min(85.0, self.elevation + d.y() * 0.4))
             self._last = e.position()
             self.update()
+            self.camera_changed.emit()
 
     def mouseReleaseEvent(self, e):
         u, v = self.to_image(e.position())
         self.released.emit(u, v, e)
         self._last = None
-        self._consumed = False
 
     def wheelEvent(self, e):
         if self.fixed_cam is None:
             self.distance = max(0.15, min(5.0, self.distance * 0.999 ** e.angleDelta().y()))
             self.update()
+            self.camera_changed.emit()
 
 
 class ImageView(QWidget):
@@ -313,6 +320,7 @@ class FrameViewer(QWidget):
         self.timer.timeout.connect(self._tick)
         self.motion: Motion | None = None
         self.frames = None
+        self.frame_index = None
         self.head = None
 
     def set_data(self, outputs, order, selected):
@@ -320,10 +328,14 @@ class FrameViewer(QWidget):
         self.head = find_head(outputs, order, selected)
         if v is not None:
             self.frames, self.motion = frames_array(v), None
-            self.title.setText(f"{nid}: {len(self.frames)} rendered frames")
+            # Render output holds each distinct drawing once ("on twos"): frame_image maps
+            # shot frames to drawings.
+            fi = getattr(v, "frame_image", None)
+            self.frame_index = np.asarray(fi) if isinstance(fi, np.ndarray) and fi.ndim == 1 else None
+            n = len(self.frame_index) if self.frame_index is not None else len(self.frames)
+            self.title.setText(f"{nid}: {n} rendered frames ({len(self.frames)} drawings)")
             self.scene.hide()
             self.image.show()
-            n = len(self.frames)
         else:
             self.frames = None
             self.motion = find_motion(outputs, order, selected)
@@ -350,8 +362,9 @@ class FrameViewer(QWidget):
 
     def show_frame(self, t: int):
         if self.frames is not None:
-            self.image.set_frame(self.frames[t])
-            n = len(self.frames)
+            idx = self.frame_index[t] if self.frame_index is not None else t
+            self.image.set_frame(self.frames[int(idx)])
+            n = len(self.frame_index) if self.frame_index is not None else len(self.frames)
         elif self.motion is not None:
             m = self.motion
             cam = None
@@ -469,15 +482,25 @@ class TransitionViewer(QWidget):
         self.plot.plotItem.legend.items[-1][1].setText(f"c = {c:g}")
 
 
-def _match_errors(v):
-    err = getattr(v, "errors", None)
-    if isinstance(err, np.ndarray) and err.size and np.issubdtype(err.dtype, np.number):
-        return err
+def _unit_errors(v):
+    """Per-unit errors, if a matcher exposes them: (M, S, K) or (S,) floats."""
+    for attr in ("unit_errors", "errors"):
+        err = getattr(v, attr, None)
+        if isinstance(err, np.ndarray) and err.size and np.issubdtype(err.dtype, np.number):
+            return err
     return None
 
 
+def _is_match(v) -> bool:
+    if _unit_errors(v) is not None:
+        return True
+    fields = ("error", "sequence", "frame", "sketched")
+    return all(isinstance(getattr(v, f, None), np.ndarray) for f in fields) and v.error.ndim == 2
+
+
 class MatchViewer(QWidget):
-    """Match errors of every database unit for a chosen lock (paper Eq. 1)."""
+    """Match errors (paper Eq. 1) for a chosen lock: of every database unit when the
+    matcher exposes them, else of the chosen unit at each key frame, against th."""
 
     def __init__(self, parent=None):
         super().__init__(parent)
@@ -491,23 +514,27 @@ class MatchViewer(QWidget):
         lay.addLayout(row)
         self.note = QLabel("No match results yet (a match node's output appears here).")
         self.note.setObjectName("dim")
+        self.note.setWordWrap(True)
         lay.addWidget(self.note)
         self.plot = pg.PlotWidget()
-        self.plot.setLabel("bottom", "database unit")
         self.plot.setLabel("left", "error (rad)")
         self.plot.showGrid(x=True, y=True, alpha=0.2)
         lay.addWidget(self.plot, 1)
         self.value = None
 
     def set_data(self, outputs, order, selected):
-        _, v = pick(outputs, order, selected, lambda v: _match_errors(v) is not None)
+        _, v = pick(outputs, order, selected, _is_match)
         self.value = v
         self.lock.blockSignals(True)
         cur = self.lock.currentText()
         self.lock.clear()
         if v is not None:
-            for lid in getattr(v, "lock_ids", ()) or ("all",):
-                self.lock.addItem(str(lid))
+            ids = list(getattr(v, "lock_ids", ()) or ("all",))
+            sk = getattr(v, "sketched", None)
+            if isinstance(sk, np.ndarray) and sk.ndim == 2 and sk.shape[1] == len(ids):
+                drawn = [lid for k, lid in enumerate(ids) if sk[:, k].any()]
+                ids = drawn + [lid for lid in ids if lid not in drawn]  # sketched locks first
+            self.lock.addItems([str(x) for x in ids])
             i = self.lock.findText(cur)
             self.lock.setCurrentIndex(max(i, 0))
         self.lock.blockSignals(False)
@@ -517,24 +544,42 @@ class MatchViewer(QWidget):
         self.plot.clear()
         v = self.value
         if v is None:
+            self.note.setText("No match results yet (a match node's output appears here).")
             self.note.show()
             return
-        self.note.hide()
-        err = np.asarray(_match_errors(v), float)
         ids = list(getattr(v, "lock_ids", ()) or ())
-        k = self.lock.currentIndex()
-        # Best effort over layouts we do not know yet: a lock axis of len(lock_ids) is
-        # indexed, every other axis but the units' (the last) is reduced by its minimum.
-        if ids and len(ids) in err.shape[:-1] and k >= 0:
-            err = np.take(err, k, axis=err.shape[:-1].index(len(ids)))
-        while err.ndim > 1:
-            err = np.nanmin(err, axis=0)
-        x = np.arange(len(err))
-        self.plot.addItem(pg.BarGraphItem(x=x, height=err, width=0.8, brush="#5a9ad8"))
-        if len(err):
-            best = int(np.nanargmin(err))
-            self.plot.addItem(pg.BarGraphItem(x=[best], height=[err[best]], width=0.8, brush="#ffa528"))
-        th = getattr(v, "th", None) or getattr(v, "threshold", None)
+        lid = self.lock.currentText()
+        k = ids.index(lid) if lid in ids else 0
+        th = getattr(v, "th", None)
+        err = _unit_errors(v)
+        if err is not None:
+            err = np.asarray(err, float)
+            if ids and err.ndim >= 2 and err.shape[-1] == len(ids):
+                err = err[..., k]
+            while err.ndim > 1:
+                err = np.nanmin(err, axis=0)
+            self.plot.setLabel("bottom", "database unit")
+            self.note.hide()
+            x = np.arange(len(err))
+            self.plot.addItem(pg.BarGraphItem(x=x, height=np.nan_to_num(err), width=0.8, brush="#5a9ad8"))
+            if len(err) and np.isfinite(err).any():
+                best = int(np.nanargmin(err))
+                self.plot.addItem(pg.BarGraphItem(x=[best], height=[err[best]], width=0.8, brush="#ffa528"))
+        else:
+            e = np.asarray(v.error, float)[:, k]
+            kf = np.asarray(getattr(v, "key_frames", np.arange(len(e))))
+            ok = np.asarray(getattr(v, "under_threshold", np.ones_like(e, bool)))[:, k] if e.size else e
+            seq = getattr(v, "sequence", None)
+            self.plot.setLabel("bottom", "key frame")
+            self.note.setText(
+                "the chosen unit's error at each key frame (orange: over th); "
+                + ", ".join(f"{int(f)}: unit {int(seq[m, k])}" for m, f in enumerate(kf) if seq is not None)
+            )
+            self.note.show()
+            x = np.arange(len(e))
+            brushes = [pg.mkBrush("#5ac878" if good else "#ffa528") for good in ok]
+            self.plot.addItem(pg.BarGraphItem(x=x, height=np.nan_to_num(e), width=0.6, brushes=brushes))
+            self.plot.getAxis("bottom").setTicks([[(i, str(int(f))) for i, f in enumerate(kf)]])
         if isinstance(th, (int, float)):
             self.plot.addItem(pg.InfiniteLine(pos=float(th), angle=0, pen=pg.mkPen("#eb5046", style=Qt.DashLine)))
 
@@ -548,7 +593,8 @@ def sketch_types_available() -> bool:
 
 
 class KeyFrameViewer(QWidget):
-    """A key frame's sketch (polylines in pixels) over the projected matched strands."""
+    """A key frame's sketch (the drawn polylines, in pixels) over the projected matched
+    strands (the chosen unit and frame of each lock, through the key camera)."""
 
     def __init__(self, parent=None):
         super().__init__(parent)
@@ -566,49 +612,70 @@ class KeyFrameViewer(QWidget):
         self.plot = pg.PlotWidget()
         self.plot.setAspectLocked(True)
         self.plot.invertY(True)
+        self.plot.showGrid(x=True, y=True, alpha=0.15)
         lay.addWidget(self.plot, 1)
         self.sketches = []
-        self.projected = None
+        self.projection = None
+        self.match = None
 
     def set_data(self, outputs, order, selected):
-        _, v = pick(
-            outputs,
-            order,
-            selected,
-            lambda v: (
-                isinstance(getattr(v, "strands", None), dict) or isinstance(getattr(v, "sketches", None), (list, tuple))
-            ),
+        _, v = pick(outputs, order, selected, lambda v: isinstance(getattr(v, "sketches", None), tuple))
+        self.sketches = list(v.sketches) if v is not None else []
+        _, self.projection = pick(
+            outputs, order, selected, lambda v: isinstance(getattr(v, "uv", None), np.ndarray) and v.uv.ndim == 6
         )
-        self.sketches = []
-        if v is not None:
-            self.sketches = list(getattr(v, "sketches", None) or [v])
-        _, self.projected = pick(
-            outputs, order, selected, lambda v: isinstance(getattr(v, "projected", None), np.ndarray)
-        )
+        _, self.match = pick(outputs, order, selected, _is_match)
+        cur = self.key.currentIndex()
         self.key.blockSignals(True)
         self.key.clear()
-        for i, s in enumerate(self.sketches):
-            self.key.addItem(f"frame {getattr(s, 'frame', i)}")
+        for i, sk in enumerate(self.sketches):
+            self.key.addItem(f"frame {getattr(sk, 'frame', i)}")
+        self.key.setCurrentIndex(min(max(cur, 0), len(self.sketches) - 1))
         self.key.blockSignals(False)
         self.redraw()
 
     def redraw(self):
         self.plot.clear()
-        i = self.key.currentIndex()
-        if not self.sketches or i < 0:
+        m = self.key.currentIndex()
+        if not self.sketches or m < 0:
             self.note.show()
             return
         self.note.hide()
-        s = self.sketches[i]
-        proj = getattr(self.projected, "projected", None) if self.projected is not None else None
-        if isinstance(proj, np.ndarray) and proj.ndim >= 3:
-            arr = proj[i] if proj.ndim == 4 else proj
-            for line in arr:
-                self.plot.plot(line[:, 0], line[:, 1], pen=pg.mkPen("#5a9ad8", width=2))
-        for k, (lid, pts) in enumerate(sorted(getattr(s, "strands", {}).items())):
-            pts = np.asarray(pts, float)
+        sk = self.sketches[m]
+        cam = getattr(sk, "camera", None)
+        if cam is not None:
+            w, h = int(cam.width), int(cam.height)
+            self.plot.plot([0, w, w, 0, 0], [0, 0, h, h, 0], pen=pg.mkPen("#555a60", width=1))
+        pr, mt = self.projection, self.match
+        seen = []  # every point drawn: the view frames them, not the whole image
+        if pr is not None and mt is not None and m < pr.uv.shape[0] and m < mt.sequence.shape[0]:
+            for k in range(pr.uv.shape[3]):
+                s_, f_ = int(mt.sequence[m, k]), int(mt.frame[m, k])
+                if 0 <= s_ < pr.uv.shape[1] and 0 <= f_ < pr.uv.shape[2]:
+                    line = np.asarray(pr.uv[m, s_, f_, k], float)
+                    drawn = bool(mt.sketched[m, k]) if hasattr(mt, "sketched") else True
+                    pen = pg.mkPen("#5a9ad8" if drawn else "#3d5068", width=2.2 if drawn else 1.2)
+                    self.plot.plot(line[:, 0], line[:, 1], pen=pen)
+                    seen.append(line)
+        for j, raw in enumerate(getattr(sk, "raw", ()) or ()):
+            pts = np.asarray(raw, float)
             if pts.ndim == 2 and len(pts):
-                col = theme.group_colour("", k)
                 self.plot.plot(
-                    pts[:, 0], pts[:, 1], pen=pg.mkPen(col, width=2), symbol="o", symbolSize=5, symbolBrush=col
+                    pts[:, 0],
+                    pts[:, 1],
+                    pen=pg.mkPen("#ffa528", width=2),
+                    symbol="o",
+                    symbolSize=4,
+                    symbolBrush="#ffa528",
                 )
+                seen.append(pts)
+                lid = sk.lock_ids[j] if j < len(sk.lock_ids) else ""
+                # labelled at the tip: roots crowd together along the hairline, tips spread out
+                t = pg.TextItem(str(lid), color="#ffa528", anchor=(0.5, 0))
+                t.setPos(pts[-1, 0], pts[-1, 1])
+                self.plot.addItem(t)
+        if seen:
+            allp = np.concatenate([np.asarray(p, float).reshape(-1, 2) for p in seen])
+            lo, hi = allp.min(axis=0), allp.max(axis=0)
+            pad = 0.15 * max(float((hi - lo).max()), 1.0)
+            self.plot.setRange(xRange=(lo[0] - pad, hi[0] + pad), yRange=(lo[1] - pad, hi[1] + pad), padding=0)

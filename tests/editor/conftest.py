@@ -1,0 +1,54 @@
+"""Fixtures for the editor tests: an offscreen Qt, a registry of small counting nodes,
+and a MainWindow with its settings and recovery folder in the test's tmp_path."""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")
+os.environ.setdefault("HAIRGRAPH_EDITOR_QUIET", "1")
+
+import pytest  # noqa: E402
+
+pytest.importorskip("PySide6")
+pytest.importorskip("pytestqt")
+
+import hairgraph.editor  # noqa: E402,F401  (applies the PySide6/3.11 None workaround first)
+from hairgraph.registry import Registry  # noqa: E402
+from tests.support import counting_pack  # noqa: E402
+
+
+@pytest.fixture
+def test_registry() -> Registry:
+    r = Registry()
+    for cls in counting_pack.node_classes():
+        r.register(cls)
+    return r
+
+
+@pytest.fixture
+def make_window(qtbot, tmp_path):
+    from PySide6.QtCore import QSettings
+    from PySide6.QtWidgets import QMessageBox
+
+    from hairgraph.editor import theme
+    from hairgraph.editor.app import MainWindow
+
+    made = []
+
+    def make(registry=None, **kw):
+        from PySide6.QtWidgets import QApplication
+
+        theme.apply(QApplication.instance())
+        settings = QSettings(str(tmp_path / "settings.ini"), QSettings.IniFormat)
+        w = MainWindow(registry=registry, settings=settings, recovery_dir=tmp_path / "recovery", **kw)
+        # pytest-qt closes its widgets before fixtures are torn down: never block on a prompt.
+        w.ask = lambda *a: QMessageBox.Discard
+        qtbot.addWidget(w)
+        w.show()
+        made.append(w)
+        return w
+
+    yield make
+    for w in made:
+        w.worker.stop()
