@@ -135,6 +135,8 @@ class MatchResult:
     lock_ids: K lock ids
     th: the threshold (rad)
     mode: "per_lock" or "joint"
+    unit_errors: (M, S, K) float32, every database unit's best Eq. 1 error (over its
+        frames) for each sketched lock on its own; NaN for unsketched locks
     """
 
     key_frames: np.ndarray
@@ -147,6 +149,7 @@ class MatchResult:
     lock_ids: tuple
     th: float
     mode: str
+    unit_errors: np.ndarray | None = None
 
     def report_entries(self) -> dict:
         """``report.json`` rows: one per key frame and sketched lock."""

@@ -16,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 
 from hairgraph import In, NodeInputError, Out, Param, node
-from hairgraph.types.sketch import MatchResult, Projection, Sketches
+from hairgraph.types.sketch import ANGLE_QUANTA, MatchResult, Projection, Sketches, angle_codes
 
 from ._eq1 import exact_angles_from_uv, search
 
@@ -32,6 +32,8 @@ def match_all(projection: Projection, sketches: Sketches, th: float, mode: str, 
     under = np.zeros((M, K), bool)
     sketched = np.zeros((M, K), bool)
     follows = np.zeros((M, K), np.int64)
+    S = projection.uv.shape[1]
+    unit_err = np.full((M, S, K), np.nan, np.float32)
     for m, sk in enumerate(sketches.sketches):
         codes = projection.codes[m]
         exact = exact_angles_from_uv(projection.uv[m])
@@ -46,6 +48,7 @@ def match_all(projection: Projection, sketches: Sketches, th: float, mode: str, 
                 picks.append(search(codes, exact, idx[j : j + 1], ang[j : j + 1], th))
                 if progress is not None:
                     progress((m + (j + 1) / len(idx)) / M)
+        unit_err[m][:, idx] = unit_errors(codes, idx, ang, F).T
         for j, k in enumerate(idx.tolist()):
             n, e, ok = picks[j]
             seq[m, k], frm[m, k], err[m, k], under[m, k] = n // F, n % F, e, ok
@@ -73,10 +76,26 @@ def match_all(projection: Projection, sketches: Sketches, th: float, mode: str, 
         lock_ids=tuple(projection.lock_ids),
         th=float(th),
         mode=mode,
+        unit_errors=unit_err,
     )
 
 
-@node("match.find", version=1, category="Match")
+def unit_errors(codes: np.ndarray, locks: np.ndarray, sketch_angles: np.ndarray, frames_per_unit: int) -> np.ndarray:
+    """Each database unit's best Eq. 1 error for each sketched lock on its own, for the
+    editor's match-error plot (from the 16-bit angle codes: within 1e-4 rad of exact).
+
+    codes: (K, L, S*F) uint16; locks: (J,) int; sketch_angles: (J, L) float64 rad
+    returns: (J, S) float32, the smallest mean |angle difference| over each unit's frames
+    """
+    d = codes[locks] - angle_codes(sketch_angles)[:, :, None]  # (J, L, N), wraps modulo 65536
+    d = np.minimum(d, -d)
+    total = d.sum(axis=1, dtype=np.uint32)  # (J, N)
+    J, L = sketch_angles.shape
+    per_unit = total.reshape(J, -1, frames_per_unit).min(axis=2)
+    return (per_unit / (L * ANGLE_QUANTA / (2.0 * np.pi))).astype(np.float32)
+
+
+@node("match.find", version=2, category="Match")
 class MatchFind:
     """Paper Eq. 1: each key frame's (unit, frame) per sketched lock, or jointly.
 

@@ -144,3 +144,20 @@ def test_fast_search_equals_plain_loop(setup, th):
         fast = search(proj.codes[0], exact_angles_from_uv(proj.uv[0]), locks, a, th)
         ref = search_loop_reference(proj.uv[0], locks, a, th)
         assert fast[0] == ref[0] and fast[2] == ref[2] and np.isclose(fast[1], ref[1], rtol=0, atol=1e-12)
+
+
+def test_unit_errors_give_every_units_best_error_and_agree_with_the_choice(setup):
+    db, _, _, _ = setup
+    sk, proj = _make(db, [2, 3], [2, 3], 2.0)
+    mr = MatchFind().compute(proj, sk, th=0.6, mode="per_lock", ctx=CTX)["matches"]
+    assert mr.unit_errors.shape == (2, 60, 6)
+    for m, sketch in enumerate(sk.sketches):
+        for j, k in enumerate(sketch.lock_index.tolist()):
+            # the plain definition: each unit's best frame by Eq. 1 for this lock alone
+            exact = exact_angles_from_uv(proj.uv[m])(np.arange(300), np.array([k]))[:, 0]  # (N, L)
+            err, _ = eq1(sketch.angles()[j][None], exact, 0.6)
+            best = err.reshape(60, 5).min(axis=1)
+            assert np.allclose(mr.unit_errors[m, :, k], best, atol=2e-4)
+            assert int(np.argmin(mr.unit_errors[m, :, k])) == mr.sequence[m, k]
+        unsketched = [k for k in range(6) if k not in sketch.lock_index]
+        assert np.all(np.isnan(mr.unit_errors[m][:, unsketched]))
