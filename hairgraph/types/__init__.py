@@ -2,12 +2,31 @@
 
 Each type is a frozen ``@wire`` dataclass over numpy arrays whose docstring states the
 shape, dtype and space of every array. ``hair`` owns the head and the hair model,
-``motion`` the impulse designs and the motion database; later pipeline stages add
-their own modules here.
+``motion`` the impulse designs and the motion database, ``sketch`` the key cameras,
+sketches, projections, matches and deformed units, ``animation`` the cameras and the
+finished shot, ``render`` the thickness meshes and rendered frames.
 """
 
 from .animation import Animation, Camera, CameraTrack
 from .hair import HairModel, HeadMesh
 from .motion import ImpulseDesigns, MotionDB
+from .render import Frames, ThicknessMeshes
+from .sketch import DeformedUnits, KeyCameras, MatchResult, Projection, Sketch, Sketches
 
-__all__ = ["Animation", "Camera", "CameraTrack", "HeadMesh", "HairModel", "ImpulseDesigns", "MotionDB"]
+__all__ = [
+    "Animation",
+    "Camera",
+    "CameraTrack",
+    "DeformedUnits",
+    "Frames",
+    "HairModel",
+    "HeadMesh",
+    "ImpulseDesigns",
+    "KeyCameras",
+    "MatchResult",
+    "MotionDB",
+    "Projection",
+    "Sketch",
+    "Sketches",
+    "ThicknessMeshes",
+]
