@@ -4,14 +4,15 @@ The paper keeps its database under 5 MB. Storing the float32 arrays as they are 
 take about 30 times that, so this module owns a lossy but bounded encoding, chosen so
 that matching (which only looks at centerline segment angles) is unchanged:
 
-- centerline points become each link's unit direction, octahedral-encoded in two int16
-  (worst direction error about 1e-4 rad, far below any sketch's error) and
-  delta-coded along each unit's frames, plus the link lengths once per lock and the
+- centerline points become each link's unit direction in head space, octahedral-encoded
+  on a 12-bit grid (worst direction error about 0.1 degree, far below any sketch's error)
+  and delta-coded along each unit's frames, plus the link lengths once per lock and the
   root, which moves rigidly with the head pose; points are rebuilt root to tip, so every
   segment keeps its length to float32 precision;
 - velocities and boundary points (used for blending and drawing, not for matching) are
   int8 with one scale per database, delta-coded along frames; the boundary is stored as
-  its offset from the centerline point;
+  its offset from the centerline point in a frame carried along the chain by parallel
+  transport, where it changes slowly;
 - head poses and the designs are stored as they are (small).
 
 ``save_motion_db`` writes atomically; ``load_motion_db`` validates every array's shape

@@ -11,7 +11,7 @@ from ._db_io import save_motion_db
 @node("sim.save_db", version=1, category="Simulation", side_effect=True)
 class SaveDB:
     """Write the motion database under the output folder (see ``_db_io`` for the encoding:
-    segment directions to a twentieth of a degree, lengths exact, about 14 kB a unit)."""
+    segment directions to a tenth of a degree, lengths exact, 7 to 10 kB a unit)."""
 
     db = In(MotionDB, doc="the database to save")
     file = Param("motion.hgdb", kind="outpath", doc="file name under --out")
