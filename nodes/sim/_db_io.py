@@ -115,7 +115,7 @@ def _point_frames(dirs: np.ndarray, reference: np.ndarray) -> np.ndarray:
     return np.concatenate([frames, frames[..., -1:, :, :]], axis=-3)
 
 
-# The direction grid: 12 bits per octahedral coordinate, a worst error near 0.05 degrees,
+# The direction grid: 12 bits per octahedral coordinate, a worst error near 0.1 degree
 # where a sketch's own error is tens of degrees.
 _DIR_BITS_DROP = 4
 
