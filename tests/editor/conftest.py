@@ -13,7 +13,7 @@ import pytest  # noqa: E402
 pytest.importorskip("PySide6")
 pytest.importorskip("pytestqt")
 
-import hairgraph.editor  # noqa: E402,F401  (applies the PySide6/3.11 None workaround first)
+import hairgraph.editor  # noqa: E402,F401
 from hairgraph.registry import Registry  # noqa: E402
 from tests.support import counting_pack  # noqa: E402
 

@@ -233,3 +233,34 @@ def test_sketch_tool_trace_and_save(make_window, test_registry, qtbot, tmp_path)
     tool2 = w.open_sketch_tool()
     qtbot.addWidget(tool2)
     assert tool2.open(out) and tool2.strands == {"bang_c": line}
+
+
+def test_lock_editor_adds_mirrors_and_deletes_locks_and_the_strands_rebuild(make_window, qtbot, tmp_path):
+    import hairgraph
+
+    g = hairgraph.new()
+    g.add("mesh.load_head", "head")
+    g.add("hair.build_strands", "strands", links=4)
+    g.connect("head.head", "strands.head")
+    hairgraph.save(g, tmp_path / "hair.hgraph")
+    w = make_window()
+    assert w.open_file(tmp_path / "hair.hgraph", confirm=False, offer_recovery=False)
+    assert w.wait_for_evaluation(60) == "ok"
+    n0 = w.outputs["strands"]["model"].n_locks
+    ed = w.open_lock_editor()
+    qtbot.addWidget(ed)
+    assert len(ed.locks) == n0  # the built-in layout, read
+    ed.add_lock()
+    # the first edit copies the built-in layout beside the graph and points the node at it
+    layout = tmp_path / "strands.layout.json"
+    assert layout.exists() and w.graph.get("strands.layout") == "strands.layout.json"
+    ed.mirror()
+    ids = [lk["id"] for lk in json.loads(layout.read_text())["locks"]]
+    assert len(ids) == n0 + 2 and len(set(ids)) == len(ids)
+    assert w.wait_for_evaluation(60) == "ok"
+    model = w.outputs["strands"]["model"]
+    assert model.n_locks == n0 + 2 and set(ids) == set(model.lock_ids)  # rebuilt from the file
+    ed.delete()
+    assert len(json.loads(layout.read_text())["locks"]) == n0 + 1
+    w.doc.undo.undo()  # the layout change is one undoable parameter edit
+    assert w.graph.get("strands.layout") == "builtin:default"
