@@ -222,12 +222,17 @@ def graph_from_document(doc: Any, name: str, registry: Registry, *, path=None) -
                 field="type_version",
             )
         while tv < nt.version:
+            # A version bump that changed only what the node computes (its cache key) keeps
+            # its parameters: no rule means the parameters carry over as they are, and any
+            # that no longer fit are reported by the validation below.
             rule = nt.migrations.get(tv)
-            if rule is None:
-                raise InputError(
-                    f"{type_id} version {tv} cannot be migrated", file=name, node=nid, field="type_version"
-                )
-            params = rule(dict(params))
+            if rule is not None:
+                try:
+                    params = rule(dict(params))
+                except (KeyError, TypeError, ValueError) as e:
+                    raise InputError(
+                        f"cannot migrate {type_id} from version {tv}: {e}", file=name, node=nid, field="params"
+                    ) from None
             tv += 1
         node_ui = spec.get("ui", {})
         if not isinstance(node_ui, dict):

@@ -158,3 +158,16 @@ def test_input_paths_resolve_beside_the_graph_file(registry, tmp_path):
     g.add("test.read", "r", path="data.txt")
     save(g, sub / "g.hgraph")
     assert load(sub / "g.hgraph", registry).evaluate("r.out") == 5.0
+
+
+def test_a_version_bump_without_a_rule_keeps_the_parameters(registry):
+    nt = registry.get("test.add")
+    old = nt.version
+    nt.version = 3  # e.g. the output changed for the same inputs: only the cache key moves
+    try:
+        doc = _doc()
+        doc["nodes"]["a"]["type_version"] = 1
+        g = graph_from_document(doc, "m", registry)
+        assert g.get("a.k") == 1.0 and json.loads(dumps(g))["nodes"]["a"]["type_version"] == 3
+    finally:
+        nt.version = old
