@@ -4,10 +4,13 @@ This module owns everything between numpy and the device: device choice and the 
 check, building ``chain_aba.cl`` per (precision, lanes, links, features) and caching the
 program, packing the model and the forcing program into a structure-of-arrays layout
 (W chains per work item, one SIMD lane each, lanes innermost), and the frame loop: one
-kernel launch advances every chain by one frame (all its substeps), the state is read back
-and the progress callback runs between launches, so that cancelling takes effect at the
-next frame. The per-frame outputs are assembled by ``_chain_model.assemble_result``, the
-same code as the numpy reference, so both backends differ only in the integration itself.
+kernel launch advances every chain by one frame (all its substeps) and writes that frame's
+joint state, world points, point velocities and boundary targets straight into the final
+(chain-major, float64 where the device has fp64) host arrays; the next frame's launch is
+queued before the progress callback runs for the previous one, so the device never waits
+on the host, and cancelling takes effect at the next frame. The rest of the per-frame output
+(head poses, the boundary springs) is assembled by ``_chain_model.assemble_result``, the same
+code as the numpy reference, so both backends differ only in the integration itself.
 pyopencl is imported softly: ``opencl_available()`` says whether there is a device.
 """
 
@@ -19,7 +22,17 @@ from pathlib import Path
 
 import numpy as np
 
-from ._chain_model import ChainBatch, ChainDrive, SimResult, assemble_result, check_run, check_state, qconj
+from ._chain_model import (
+    ChainBatch,
+    ChainDrive,
+    SimResult,
+    assemble_result,
+    boundary_propagator,
+    check_run,
+    check_state,
+    initial_boundary_targets,
+    qconj,
+)
 
 _KERNEL = Path(__file__).with_name("chain_aba.cl")
 _NPL = 12
@@ -29,7 +42,17 @@ _PROGRAMS: dict = {}
 last_build_seconds = 0.0  # wall time of the most recent program build (0 when cached)
 
 
+_DEVICE_LIST: list = []
+
+
 def _devices():
+    """Every visible OpenCL device (enumerated once per process: it takes ~20 ms)."""
+    if not _DEVICE_LIST:
+        _DEVICE_LIST.append(_enumerate_devices())
+    return _DEVICE_LIST[0]
+
+
+def _enumerate_devices():
     try:
         import pyopencl as cl
     except Exception:
@@ -72,11 +95,27 @@ def _context(device):
     return _CTX[key]
 
 
-def _program(ctx, device, real: str, lanes: int, n_links: int, forcing: bool, head: bool, midpoint: bool = False):
+def _has_fp64(device) -> bool:
+    return bool(device.double_fp_config)
+
+
+def _program(
+    ctx,
+    device,
+    real: str,
+    lanes: int,
+    n_links: int,
+    forcing: bool,
+    head: bool,
+    midpoint: bool = False,
+    boundary: bool = False,
+    spring: bool = False,
+):
     import pyopencl as cl
 
     global last_build_seconds
-    key = (device.int_ptr, real, lanes, n_links, forcing, head, midpoint)
+    out64 = _has_fp64(device)
+    key = (device.int_ptr, real, lanes, n_links, forcing, head, midpoint, boundary, spring, out64)
     if key in _PROGRAMS:
         last_build_seconds = 0.0
         return _PROGRAMS[key]
@@ -87,9 +126,17 @@ def _program(ctx, device, real: str, lanes: int, n_links: int, forcing: bool, he
         f"-DFORCING={int(forcing)}",
         f"-DHEAD={int(head)}",
         f"-DMIDPOINT={int(midpoint)}",
+        f"-DBOUNDARY={int(boundary)}",
+        f"-DBSPRING={int(boundary and spring)}",
     ]
     if real == "double":
         opts.append("-DUSE_FP64")
+    else:
+        # flush float denormals: a chain at rest makes inertia cross terms whose squares are
+        # denormal (~1e-40), and x86 runs those through microcode, at half the speed overall
+        opts.append("-cl-denorms-are-zero")
+    if out64:
+        opts.append("-DOUT_FP64")
     t = time.perf_counter()
     prog = cl.Program(ctx, _KERNEL.read_text()).build(options=opts)
     last_build_seconds = time.perf_counter() - t
@@ -98,36 +145,59 @@ def _program(ctx, device, real: str, lanes: int, n_links: int, forcing: bool, he
 
 
 def pack_params(model: ChainBatch, drive: ChainDrive, lanes: int, dtype) -> np.ndarray:
-    """Model and drive in the kernel's layout. -> (G, NL*12+26, lanes) array of dtype, G = ceil(B/lanes)."""
+    """Model and drive in the kernel's layout. -> (G, NL*12+26, lanes) array of dtype, G = ceil(B/lanes).
+
+    Written field by field straight into the lane layout (no (B, N) float64 intermediate);
+    the padding lanes of the last group repeat the last chain.
+    """
     B, L = model.n_chains, model.n_links
+    G = -(-B // lanes)
+    out = np.empty((G, L * _NPL + _NPC, lanes), dtype=dtype)
+    idx = None if G * lanes == B else np.minimum(np.arange(G * lanes), B - 1)
+
+    def lanes_of(a):  # (B, ...) -> (G, lanes, ...)
+        a = np.asarray(a)
+        return (a if idx is None else a[idx]).reshape((G, lanes) + a.shape[1:])
+
+    def link(f, a):  # a: (B, L) -> params f + NPL * i
+        out[:, f : L * _NPL : _NPL, :] = lanes_of(a).transpose(0, 2, 1)
+
     half2 = (0.5 * model.link_lengths) ** 2
-    per_link = np.empty((B, L, _NPL))
-    per_link[..., 0] = model.link_lengths
-    per_link[..., 1] = model.masses
-    per_link[..., 2] = model.inertias[..., 0] + model.masses * half2
-    per_link[..., 3] = model.inertias[..., 1]
-    per_link[..., 4] = model.inertias[..., 2] + model.masses * half2
-    per_link[..., 5] = model.stiffness
-    per_link[..., 6] = model.damping
-    per_link[..., 7:11] = qconj(model.rest_rotations)
-    per_link[..., 11] = drive.link_weights
-    ch = np.empty((B, _NPC))
-    ch[:, 0:3] = model.root_positions
-    ch[:, 3:6] = drive.force
-    ch[:, 6:9] = drive.wind_velocity
-    ch[:, 9] = drive.drag
-    ch[:, 10] = drive.start
-    ch[:, 11] = drive.duration
-    ch[:, 12] = drive.gust_amplitude
-    ch[:, 13] = 2.0 * np.pi * drive.gust_frequency
-    ch[:, 14] = drive.gust_phase
-    ch[:, 15:18] = drive.head_rotation
-    ch[:, 18:21] = drive.head_translation
-    ch[:, 21:24] = drive.head_pivot
-    ch[:, 24] = drive.head_start
-    ch[:, 25] = np.where(drive.head_duration > 0, drive.head_duration, 1.0)
-    flat = np.concatenate([per_link.reshape(B, -1), ch], axis=1)
-    return _to_lanes(flat, lanes, dtype)
+    link(0, model.link_lengths)
+    link(1, model.masses)
+    link(2, model.inertias[..., 0] + model.masses * half2)
+    link(3, model.inertias[..., 1])
+    link(4, model.inertias[..., 2] + model.masses * half2)
+    link(5, model.stiffness)
+    link(6, model.damping)
+    rc = qconj(model.rest_rotations)
+    for k in range(4):
+        link(7 + k, rc[..., k])
+    link(11, drive.link_weights)
+    c0 = L * _NPL
+
+    def chain(f, a):  # a: (B,) or (B, n) -> params c0 + f ...
+        a = lanes_of(a)
+        if a.ndim == 2:
+            out[:, c0 + f, :] = a
+        else:
+            out[:, c0 + f : c0 + f + a.shape[2], :] = a.transpose(0, 2, 1)
+
+    chain(0, model.root_positions)
+    chain(3, drive.force)
+    chain(6, drive.wind_velocity)
+    chain(9, drive.drag)
+    chain(10, drive.start)
+    chain(11, drive.duration)
+    chain(12, drive.gust_amplitude)
+    chain(13, 2.0 * np.pi * drive.gust_frequency)
+    chain(14, drive.gust_phase)
+    chain(15, drive.head_rotation)
+    chain(18, drive.head_translation)
+    chain(21, drive.head_pivot)
+    chain(24, drive.head_start)
+    chain(25, np.where(drive.head_duration > 0, drive.head_duration, 1.0))
+    return out
 
 
 def _to_lanes(flat: np.ndarray, lanes: int, dtype) -> np.ndarray:
@@ -138,12 +208,6 @@ def _to_lanes(flat: np.ndarray, lanes: int, dtype) -> np.ndarray:
     if pad:
         flat = np.concatenate([flat, np.repeat(flat[-1:], pad, axis=0)], axis=0)
     return np.ascontiguousarray(flat.reshape(G, lanes, -1).transpose(0, 2, 1), dtype=dtype)
-
-
-def _from_lanes(arr: np.ndarray, B: int) -> np.ndarray:
-    """(G, N, lanes) -> (B, N) float64."""
-    G, N, lanes = arr.shape
-    return arr.transpose(0, 2, 1).reshape(G * lanes, N)[:B].astype(np.float64)
 
 
 def simulate_opencl(
@@ -167,8 +231,10 @@ def simulate_opencl(
     device must support fp64); lanes: chains per work item (SIMD lanes), default 16 for
     float32 and 8 for float64 (one AVX-512 register either way); device: a pyopencl Device,
     default ``default_device()``; scheme: "euler" (MuJoCo's Euler, HC16) or "midpoint" (no
-    energy drift, twice the cost), as ``_aba_reference.step``. progress(fraction) is called after each frame's launch and
-    may raise to cancel. Returns a SimResult with float64 arrays (computed in `precision`).
+    energy drift, twice the cost), as ``_aba_reference.step``. progress(fraction) is called as
+    each frame completes (the next one already queued) and may raise to cancel. Returns a
+    SimResult with float64 arrays (computed in `precision`); every chain's bits are independent
+    of the other chains in the batch (chunked runs give the same bits as one run).
     """
     import pyopencl as cl
 
@@ -189,8 +255,10 @@ def simulate_opencl(
     B, L = model.n_chains, model.n_links
     forcing = bool(np.any(drive.force != 0) or np.any(drive.drag != 0))
     head = bool(np.any(drive.head_rotation != 0) or np.any(drive.head_translation != 0))
+    boundary = model.boundary_offsets is not None
+    spring = boundary and model.boundary_stiffness > 0.0
     ctx, queue = _context(device)
-    prog = _program(ctx, device, real, lanes, L, forcing, head, scheme == "midpoint")
+    prog = _program(ctx, device, real, lanes, L, forcing, head, scheme == "midpoint", boundary, spring)
     kernel = cl.Kernel(prog, "chain_steps")
 
     params = pack_params(model, drive, lanes, dtype)
@@ -199,37 +267,107 @@ def simulate_opencl(
     mf = cl.mem_flags
     d_params = cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=params)
     d_state = cl.Buffer(ctx, mf.READ_WRITE | mf.COPY_HOST_PTR, hostbuf=state)
-    host_out = np.empty((G, 6 * (L + 1), lanes), dtype=dtype)
-    d_out = cl.Buffer(ctx, mf.WRITE_ONLY, host_out.nbytes)
+    # the final host arrays, written by the kernel in place (zero copy on a CPU device)
+    odt = np.float64 if _has_fp64(device) else np.float32
+    F = n_frames
+    host = {
+        "pts": np.empty((B, F, L + 1, 3), odt),
+        "vel": np.empty((B, F, L + 1, 3), odt),
+        "q": np.empty((B, F, L, 4), odt),
+        "w": np.empty((B, F, L, 3), odt),
+    }
+    if boundary:
+        host["bnd"] = np.empty((B, F, L + 1, 2, 3), odt)
+        boff = _to_lanes(model.boundary_offsets.reshape(B, -1), lanes, dtype)
+        d_boff = cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=boff)
+    else:
+        d_boff = cl.Buffer(ctx, mf.READ_ONLY, 64)
+    if spring:  # e, e', previous target, its rate; the targets at t = 0 from the host
+        nb = (L + 1) * 6
+        sp0 = np.zeros((B, 4 * nb))
+        sp0[:, 2 * nb : 3 * nb] = initial_boundary_targets(model, drive, q).reshape(B, nb)
+        d_bsp = cl.Buffer(ctx, mf.READ_WRITE | mf.COPY_HOST_PTR, hostbuf=_to_lanes(sp0, lanes, dtype))
+    else:
+        d_bsp = cl.Buffer(ctx, mf.READ_WRITE, 64)
+    bufs = {k: cl.Buffer(ctx, mf.WRITE_ONLY | mf.USE_HOST_PTR, hostbuf=v) for k, v in host.items()}
+    d_bnd = bufs.get("bnd", cl.Buffer(ctx, mf.WRITE_ONLY, 64))
     g = model.gravity.astype(dtype)
-    # raw per-frame copies in the device layout, converted once at the end
-    raw_state = np.empty((n_frames,) + state.shape, dtype=dtype)
-    raw_out = np.empty((n_frames,) + host_out.shape, dtype=dtype)
-    times = np.empty(n_frames)
-    for f in range(n_frames):
-        t0 = f * steps_per_frame * dt
-        kernel(
+    times = (np.arange(n_frames) + 1.0) * steps_per_frame * dt
+
+    # every frame's length and spring propagator, before the device is busy (the same H repeats)
+    Hs = np.diff(times, prepend=0.0)
+    props: dict = {}
+    if spring:
+        for H in Hs:
+            if H not in props:
+                props[H] = boundary_propagator(model.boundary_stiffness, model.boundary_damping, H)
+
+    def launch(f):
+        H = Hs[f]
+        P = props.get(H, np.eye(2))
+        return kernel(
             queue,
             (G,),
             (1,),
             d_params,
-            dtype(t0),
+            dtype(f * steps_per_frame * dt),
             dtype(dt),
             np.int32(steps_per_frame),
             g[0],
             g[1],
             g[2],
             d_state,
-            d_out,
+            np.int32(f),
+            np.int32(F),
+            np.int32(B),
+            bufs["pts"],
+            bufs["vel"],
+            bufs["q"],
+            bufs["w"],
+            d_boff,
+            d_bnd,
+            d_bsp,
+            dtype(H),
+            dtype(P[0, 0]),
+            dtype(P[0, 1]),
+            dtype(P[1, 0]),
+            dtype(P[1, 1]),
         )
-        cl.enqueue_copy(queue, raw_state[f], d_state)
-        cl.enqueue_copy(queue, raw_out[f], d_out)
-        if not np.isfinite(raw_out[f].sum()):
-            raise ValueError(f"simulation diverged in frame {f}: non-finite positions (forces too large for dt?)")
-        times[f] = (f + 1) * steps_per_frame * dt
-        if progress is not None:
-            progress((f + 1) / n_frames)
-    # (F, G, N, lanes) -> (B, F, N)
-    st = raw_state.transpose(1, 3, 0, 2).reshape(G * lanes, n_frames, L, 7)[:B].astype(np.float64)
-    pv = raw_out.transpose(1, 3, 0, 2).reshape(G * lanes, n_frames, L + 1, 6)[:B].astype(np.float64)
-    return assemble_result(model, drive, q, st[..., :4], st[..., 4:], times, points=pv[..., :3], velocities=pv[..., 3:])
+
+    try:
+        ev = launch(0)
+        for f in range(n_frames):
+            nxt = launch(f + 1) if f + 1 < n_frames else None  # queued before the host waits
+            ev.wait()
+            if progress is not None:
+                progress((f + 1) / n_frames)
+            ev = nxt
+    finally:
+        queue.finish()  # the device may still write into the host arrays
+    for k, buf in bufs.items():  # coherence (no copy where the device used the host memory)
+        mapped, _ = cl.enqueue_map_buffer(queue, buf, cl.map_flags.READ, 0, host[k].shape, odt)
+        if mapped.__array_interface__["data"][0] != host[k].__array_interface__["data"][0]:
+            host[k][...] = mapped
+        del mapped
+    queue.finish()
+    pts, vel = host["pts"], host["vel"]
+    # the points and velocities are sums along the chain: any non-finite value reaches the tip
+    bad = ~np.isfinite(pts[:, :, -1].sum(axis=(0, 2)) + vel[:, :, -1].sum(axis=(0, 2)))
+    if np.any(bad):
+        f = int(np.argmax(bad))
+        raise ValueError(f"simulation diverged in frame {f}: non-finite positions (forces too large for dt?)")
+    if odt != np.float64:
+        host = {k: v.astype(np.float64) for k, v in host.items()}
+    return assemble_result(
+        model,
+        drive,
+        q,
+        host["q"],
+        host["w"],
+        times,
+        points=host["pts"],
+        velocities=host["vel"],
+        boundary_targets=None if spring else host.get("bnd"),
+        boundary=host.get("bnd") if spring else None,
+        checked=True,
+    )

@@ -493,12 +493,13 @@ def check_stability(model: ChainBatch, dt: float) -> None:
     """
     if not (np.isfinite(dt) and dt > 0):
         raise ValueError(f"dt: expected a finite time step > 0, got {dt!r}")
-    k, c = model.stiffness, model.damping
+    k, c, inertia = model.stiffness, model.damping, model.inertias
+    if k.shape[0] > 1 and all(np.array_equal(a, np.broadcast_to(a[:1], a.shape)) for a in (k, c, inertia)):
+        k, c, inertia = k[:1], c[:1], inertia[:1]  # every chain alike (as in HC16): check one
     k_next = np.concatenate([k[:, 1:], np.zeros_like(k[:, :1])], axis=1)
     c_next = np.concatenate([c[:, 1:], np.zeros_like(c[:, :1])], axis=1)
     k_eff = (2.0 * (k + k_next))[..., None]
     c_eff = (2.0 * (c + c_next))[..., None]
-    inertia = model.inertias
     lhs = dt * dt * k_eff
     rhs = 0.5 * (4.0 * inertia + 2.0 * dt * c_eff)
     ratio = lhs / rhs
@@ -596,6 +597,19 @@ def _boundary_targets(model: ChainBatch, pts: np.ndarray, Rws: np.ndarray) -> np
     return pts[..., None, :] + np.einsum("...jab,...jsb->...jsa", R, np.broadcast_to(off, pts.shape[:-1] + (2, 3)))
 
 
+def boundary_propagator(ks: float, kd: float, H: float) -> np.ndarray:
+    """exp(H [[0, 1], [-ks, -kd]]): one frame (H s) of a boundary point's offset spring. -> (2, 2)."""
+    from scipy.linalg import expm
+
+    return expm(np.array([[0.0, 1.0], [-ks, -kd]]) * H)
+
+
+def initial_boundary_targets(model: ChainBatch, drive: ChainDrive, q0: np.ndarray) -> np.ndarray:
+    """World boundary targets of the state q0 at t = 0. -> (B, L+1, 2, 3) float64."""
+    p0, _, R0 = world_points_velocities(model, drive, q0, np.zeros_like(q0[..., :3]), 0.0)
+    return _boundary_targets(model, p0, R0)
+
+
 def assemble_result(
     model: ChainBatch,
     drive: ChainDrive,
@@ -605,12 +619,20 @@ def assemble_result(
     times: np.ndarray,
     points: np.ndarray | None = None,
     velocities: np.ndarray | None = None,
+    boundary_targets: np.ndarray | None = None,
+    checked: bool = False,
+    boundary: np.ndarray | None = None,
 ) -> SimResult:
     """SimResult from the joint states at each frame end.
 
     q0: (B, L, 4) initial state at t=0; q_frames: (B, F, L, 4); omega_frames: (B, F, L, 3);
     times: (F,) frame end times, s; points, velocities: (B, F, L+1, 3) when the backend
-    already computed them (the OpenCL kernel does), else None (computed here).
+    already computed them (the OpenCL kernel does), else None (computed here);
+    boundary_targets: (B, F, L+1, 2, 3) world boundary targets (point j plus its offsets in
+    the frame of link min(j, L-1)) when the backend computed them, else None (computed here
+    when the model has boundary offsets); checked: the backend already refused non-finite
+    points and velocities; boundary: (B, F, L+1, 2, 3) the boundary points themselves when the
+    backend also integrated the springs below (the OpenCL kernel does), else None.
 
     Boundary lines (the weak springs) are integrated here, per frame and exactly: each
     boundary point follows ``e'' = -ks e - kd e'`` for its offset e from its target, with the
@@ -618,9 +640,13 @@ def assemble_result(
     any ks, kd and identical for every backend. ks = 0 ties the points rigidly to their targets.
     """
     B, F, L = q_frames.shape[:3]
-    poses = np.empty((B, F, 4, 4))
-    for f in range(F):
-        poses[:, f] = head_pose_matrix(drive, times[f])
+    if np.any(drive.head_rotation) or np.any(drive.head_translation):
+        poses = np.empty((B, F, 4, 4))
+        for f in range(F):
+            poses[:, f] = head_pose_matrix(drive, times[f])
+    else:  # a still head: head_pose_matrix is the identity, exactly
+        poses = np.zeros((B, F, 4, 4))
+        poses[..., [0, 1, 2, 3], [0, 1, 2, 3]] = 1.0
     if points is None or velocities is None:
         pts = np.empty((B, F, L + 1, 3))
         vel = np.empty((B, F, L + 1, 3))
@@ -630,20 +656,23 @@ def assemble_result(
             )
     else:
         pts, vel = points, velocities
-    if not (np.all(np.isfinite(pts)) and np.all(np.isfinite(vel))):
+    if not checked and not (np.all(np.isfinite(pts)) and np.all(np.isfinite(vel))):
         raise ValueError("simulation diverged: non-finite positions (forces too large for this time step?)")
-    boundary = None
-    if model.boundary_offsets is not None:
-        Rws = link_world_rotations(q_frames, poses[:, :, None, :3, :3][:, :, 0])
-        targets = _boundary_targets(model, pts, Rws)  # (B, F, L+1, 2, 3)
+    if model.boundary_offsets is None:
+        boundary = None
+    elif boundary is not None:
+        pass
+    else:
+        if boundary_targets is not None:
+            targets = boundary_targets
+        else:
+            Rws = link_world_rotations(q_frames, poses[:, :, None, :3, :3][:, :, 0])
+            targets = _boundary_targets(model, pts, Rws)  # (B, F, L+1, 2, 3)
         ks, kd = model.boundary_stiffness, model.boundary_damping
         if ks <= 0.0:
             boundary = targets
         else:
-            p0, _, R0 = world_points_velocities(model, drive, q0, np.zeros_like(q0[..., :3]), 0.0)
-            prev_t = _boundary_targets(model, p0, R0)
-            from scipy.linalg import expm
-
+            prev_t = initial_boundary_targets(model, drive, q0)
             boundary = np.empty_like(targets)
             e = np.zeros_like(prev_t)
             de = np.zeros_like(prev_t)
@@ -653,7 +682,7 @@ def assemble_result(
                 H = times[f] - t_prev
                 rate = (targets[:, f] - prev_t) / H
                 de = de - (rate - prev_rate)  # the target's velocity jumps, the point's does not
-                P = expm(np.array([[0.0, 1.0], [-ks, -kd]]) * H)
+                P = boundary_propagator(ks, kd, H)
                 e, de = P[0, 0] * e + P[0, 1] * de, P[1, 0] * e + P[1, 1] * de
                 boundary[:, f] = targets[:, f] + e
                 prev_t, prev_rate, t_prev = targets[:, f], rate, times[f]

@@ -5,15 +5,23 @@
 //   -DNL=<links per chain>  -DFORCING=0|1 (external forces/wind)  -DHEAD=0|1 (moving head)
 //   -DUSE_FP64 when REAL=double  -DMIDPOINT=0|1 (scheme: 0 "euler" as MuJoCo, 1 "midpoint":
 //   the velocity-product terms at omega + dt/2 omega_dot from a predictor ABA, see _aba_reference.step)
+//   -DOUT_FP64 (outputs written as double, also from the float kernel) -DBOUNDARY=0|1 (boundary
+//   targets) -DBSPRING=0|1 (and their springs); float builds add -cl-denorms-are-zero
 // Layout (structure of arrays, lanes innermost): chains are grouped W at a time; group g's
 // parameter p is at params[(g*NPARAM + p)*W + lane], its state value s at
 // state[(g*NSTATE + s)*W + lane]. The state is q (x,y,z,w) then omega (3) for every link.
+// The outputs are written straight into the host's final (chain-major) arrays, see chain_steps.
 // Math as in _aba_reference.py: spatial vectors (angular, linear) in body coordinates, the
 // head as a moving base with gravity folded into its acceleration, implicit joint damping
 // added to D_i, semi-implicit Euler, q <- q * exp(dt*omega/2) normalised.
 
-#ifdef USE_FP64
+#if defined(USE_FP64) || defined(OUT_FP64)
 #pragma OPENCL EXTENSION cl_khr_fp64 : enable
+#endif
+#ifdef OUT_FP64
+#define OUT double
+#else
+#define OUT REAL
 #endif
 
 #define CAT_(a, b) a##b
@@ -25,9 +33,11 @@
 #define SEL(a, b, c) ((c) ? (b) : (a))
 #else
 #define V CAT(REAL, W)
-#define LD(off, p) CAT(vload, W)((off), (p))
-#define ST(x, off, p) CAT(vstore, W)((x), (off), (p))
-#define SEL(a, b, c) select((a), (b), (c))
+// the buffers are the device's own allocations and every offset is a whole number of V, so
+// V-aligned: plain vector accesses (PoCL calls out of line for vload/vstore and select)
+#define LD(off, p) (((__global const V*)(p))[(off)])
+#define ST(x, off, p) (((__global V*)(p))[(off)] = (x))
+#define SEL(a, b, c) ((c) ? (b) : (a))
 #endif
 #define K(x) ((REAL)(x))
 
@@ -67,6 +77,19 @@ typedef struct { V x, y, z, w; } V4;
 typedef struct { V a[9]; } M3;             // general 3x3, row major
 typedef struct { V xx, yy, zz, xy, xz, yz; } S3;  // symmetric 3x3
 
+#define PUT_M3(arr, M)                                                                              \
+    do {                                                                                        \
+        (arr)[0] = (M).a[0]; (arr)[1] = (M).a[1]; (arr)[2] = (M).a[2]; (arr)[3] = (M).a[3];     \
+        (arr)[4] = (M).a[4]; (arr)[5] = (M).a[5]; (arr)[6] = (M).a[6]; (arr)[7] = (M).a[7];     \
+        (arr)[8] = (M).a[8];                                                                    \
+    } while (0)
+inline M3 m3_of(const V* e) {
+    M3 r;
+    r.a[0] = e[0]; r.a[1] = e[1]; r.a[2] = e[2]; r.a[3] = e[3]; r.a[4] = e[4];
+    r.a[5] = e[5]; r.a[6] = e[6]; r.a[7] = e[7]; r.a[8] = e[8];
+    return r;
+}
+#define GET_M3(arr) m3_of(arr)
 inline V3 v3(V x, V y, V z) { V3 r; r.x = x; r.y = y; r.z = z; return r; }
 inline V3 cross3(V3 a, V3 b) { return v3(a.y * b.z - a.z * b.y, a.z * b.x - a.x * b.z, a.x * b.y - a.y * b.x); }
 inline V3 add3(V3 a, V3 b) { return v3(a.x + b.x, a.y + b.y, a.z + b.z); }
@@ -84,11 +107,14 @@ inline V3 sv(S3 s, V3 v) {
     return v3(s.xx * v.x + s.xy * v.y + s.xz * v.z, s.xy * v.x + s.yy * v.y + s.yz * v.z,
               s.xz * v.x + s.yz * v.y + s.zz * v.z);
 }
+// (the 3x3 code is written out without loops: loops over an M3's entries keep it in memory,
+// and PoCL then copies M3 values with memcpy calls)
+#define EACH9(X) X(0, 0) X(0, 1) X(0, 2) X(1, 0) X(1, 1) X(1, 2) X(2, 0) X(2, 1) X(2, 2)
 inline M3 mm(M3 p, M3 q) {
     M3 r;
-    for (int i = 0; i < 3; ++i)
-        for (int j = 0; j < 3; ++j)
-            r.a[3 * i + j] = p.a[3 * i] * q.a[j] + p.a[3 * i + 1] * q.a[3 + j] + p.a[3 * i + 2] * q.a[6 + j];
+#define MM_(i, j) r.a[3 * i + j] = p.a[3 * i] * q.a[j] + p.a[3 * i + 1] * q.a[3 + j] + p.a[3 * i + 2] * q.a[6 + j];
+    EACH9(MM_)
+#undef MM_
     return r;
 }
 inline M3 s2m(S3 s) {
@@ -114,9 +140,9 @@ inline S3 sandwich_s(M3 E, S3 S) {
 inline M3 sandwich_g(M3 E, M3 B) {
     M3 T = mm(B, E);
     M3 r;
-    for (int i = 0; i < 3; ++i)
-        for (int j = 0; j < 3; ++j)
-            r.a[3 * i + j] = E.a[i] * T.a[j] + E.a[3 + i] * T.a[3 + j] + E.a[6 + i] * T.a[6 + j];
+#define SG_(i, j) r.a[3 * i + j] = E.a[i] * T.a[j] + E.a[3 + i] * T.a[3 + j] + E.a[6 + i] * T.a[6 + j];
+    EACH9(SG_)
+#undef SG_
     return r;
 }
 inline M3 quat_mat(V4 q) {
@@ -138,38 +164,73 @@ inline V4 qmul(V4 a, V4 b) {
 #if W == 1
 #define ANY(c) (c)
 #else
-#define ANY(c) any(c)
+// any(): PoCL's is an out-of-line call (spilling every live vector register), so an OR tree
+// over the halves instead: the mask lanes are -1 (true) or 0
+#ifdef USE_FP64
+#define VI CAT(long, W)
+#else
+#define VI CAT(int, W)
+#endif
+#define OR2_(c) ((c).lo | (c).hi)
+inline int any_mask(const VI c) {
+#if W == 16
+    return OR2_(OR2_(OR2_(OR2_(c)))) != 0;
+#elif W == 8
+    return OR2_(OR2_(OR2_(c))) != 0;
+#elif W == 4
+    return OR2_(OR2_(c)) != 0;
+#else
+    return OR2_(c) != 0;
+#endif
+}
+#define ANY(c) any_mask(c)
 #endif
 
 // unit quaternion of the rotation vector v. The per-step rotation is small, so the fast path
 // is a polynomial in |v|^2 (no sqrt, no trig), exact to rounding for |v| <= 0.5 rad; a lane
-// group with any larger angle takes the library sincos instead.
+// with a larger angle takes the library sincos instead (computed only when some lane of the
+// group needs it, and selected per lane, so a chain's bits never depend on its neighbours).
 inline V4 qexp3(V3 v) {
     const V th2 = v.x * v.x + v.y * v.y + v.z * v.z;
-    V s, c;
+    const V x2 = K(0.25) * th2;  // (th/2)^2 <= 1/16 on the fast path
+#ifdef USE_FP64
+    // sin(x)/(2x) and cos(x), Taylor to x^12 (remainder < 1e-17 here)
+    V s = K(0.5) * (K(1) + x2 * (K(-1.0 / 6) + x2 * (K(1.0 / 120) + x2 * (K(-1.0 / 5040) + x2 * (K(1.0 / 362880) + x2 * (K(-1.0 / 39916800) + x2 * K(1.0 / 6227020800)))))));
+    V c = K(1) + x2 * (K(-0.5) + x2 * (K(1.0 / 24) + x2 * (K(-1.0 / 720) + x2 * (K(1.0 / 40320) + x2 * (K(-1.0 / 3628800) + x2 * K(1.0 / 479001600))))));
+#else
+    // float: Taylor to x^8 (remainder < 3e-11 here)
+    V s = K(0.5) * (K(1) + x2 * (K(-1.0 / 6) + x2 * (K(1.0 / 120) + x2 * (K(-1.0 / 5040) + x2 * K(1.0 / 362880)))));
+    V c = K(1) + x2 * (K(-0.5) + x2 * (K(1.0 / 24) + x2 * (K(-1.0 / 720) + x2 * K(1.0 / 40320))));
+#endif
     if (ANY(th2 > K(0.25))) {
-        const V th = sqrt(th2);
-        const V ths = SEL(th, (V)K(1), th < K(1e-4));
-        s = sincos(K(0.5) * ths, &c);
-        s = SEL(s / ths, K(0.5) - th2 * K(1.0 / 48.0), th < K(1e-4));
-        c = SEL(c, K(1) - th2 * K(0.125), th < K(1e-4));
-    } else {
-        const V x2 = K(0.25) * th2;  // (th/2)^2 <= 1/16
-        // sin(x)/(2x) and cos(x), Taylor to x^12 (remainder < 1e-17 here)
-        s = K(0.5) * (K(1) + x2 * (K(-1.0 / 6) + x2 * (K(1.0 / 120) + x2 * (K(-1.0 / 5040) + x2 * (K(1.0 / 362880) + x2 * (K(-1.0 / 39916800) + x2 * K(1.0 / 6227020800)))))));
-        c = K(1) + x2 * (K(-0.5) + x2 * (K(1.0 / 24) + x2 * (K(-1.0 / 720) + x2 * (K(1.0 / 40320) + x2 * (K(-1.0 / 3628800) + x2 * K(1.0 / 479001600))))));
+#define BIG (th2 > K(0.25))
+        const V th = sqrt(SEL((V)K(1), th2, BIG));
+        V cl;
+        const V sl = sincos(K(0.5) * th, &cl);
+        s = SEL(s, sl / th, BIG);
+        c = SEL(c, cl, BIG);
+#undef BIG
     }
     V4 r;
     r.x = s * v.x; r.y = s * v.y; r.z = s * v.z; r.w = c;
     return r;
 }
-// atan2(n, w) for n >= 0, w >= 0, branch free: Cephes' range reduction and polynomial
-// (float: atanf, 3 ranges; double: atan's rational P/Q with MOREBITS), ~1 ulp.
-inline V atan2_pos(V n, V w) {
+// rotation vector of a unit quaternion (short way round): 2 atan2(|v|, w) / |v| * v, branch
+// free, with atan2 by Cephes' range reduction and polynomial (float: atanf, 3 ranges; double:
+// atan's rational P/Q with MOREBITS), ~1 ulp, and the divisions shared: one (float) or two
+// (double). For |v| -> 0 the factor tends to 2 / w, which the same expression gives
+// (atan(x) = x (1 - x^2 / 3 ...)); |v| is clamped away from 0 only to keep 0/0 out (the factor
+// then multiplies a zero vector).
+inline V3 qlog3(V4 q) {
+    const V sg = SEL((V)K(1), (V)K(-1), q.w < K(0));
+    const V x = sg * q.x, y = sg * q.y, z = sg * q.z, w = sg * q.w;
+    const V n = sqrt(x * x + y * y + z * z);
 #ifdef USE_FP64
     const REAL t_mid = 0.66;
+    const V ns = SEL(n, (V)K(1e-300), n < K(1e-300));  // (fmax is a call in PoCL)
 #else
     const REAL t_mid = 0.4142135623730950f;
+    const V ns = SEL(n, (V)K(1e-30), n < K(1e-30));
 #endif
     const V c2v = SEL((V)K(0), (V)K(1), n > K(2.414213562373095) * w);
     const V c1v = SEL((V)K(0), (V)K(1), n > t_mid * w);
@@ -177,45 +238,37 @@ inline V atan2_pos(V n, V w) {
     // num/den: (n, w) low, (n - w, n + w) middle, (-w, n) high
     const V num = n - c1 * w - c2v * (n + w);
     const V den = w + c1 * n + c2v * (n - w);
-    const V x = num / den;
-    const V z = x * x;
+    const V off = c2v * K(1.5707963267948966) + c1 * K(0.7853981633974483);
 #ifdef USE_FP64
-    const V p = (((K(-8.750608600031904122785E-1) * z + K(-1.615753718733365076637E1)) * z + K(-7.500855792314704667340E1)) * z + K(-1.228866684490136173410E2)) * z + K(-6.485021904942025371773E1);
-    const V q = ((((z + K(2.485846490142306297962E1)) * z + K(1.650270098316988542046E2)) * z + K(4.328810604912902668951E2)) * z + K(4.853903996359136964868E2)) * z + K(1.945506571482613964425E2);
-    const V r = x * z * p / q + x + (c2v + K(0.5) * c1) * K(6.123233995736765886130E-17);
+    const V t = num / den;
+    const V zz = t * t;
+    const V pp = (((K(-8.750608600031904122785E-1) * zz + K(-1.615753718733365076637E1)) * zz + K(-7.500855792314704667340E1)) * zz + K(-1.228866684490136173410E2)) * zz + K(-6.485021904942025371773E1);
+    const V qq = ((((zz + K(2.485846490142306297962E1)) * zz + K(1.650270098316988542046E2)) * zz + K(4.328810604912902668951E2)) * zz + K(4.853903996359136964868E2)) * zz + K(1.945506571482613964425E2);
+    // 2 (off + MOREBITS + t + t z p / q) / n, over the one denominator q n
+    const V offm = off + (c2v + K(0.5) * c1) * K(6.123233995736765886130E-17);
+    const V f = K(2) * (offm * qq + t * (qq + zz * pp)) / (qq * ns);
 #else
-    const V p = ((K(8.05374449538e-2) * z - K(1.38776856032E-1)) * z + K(1.99777106478E-1)) * z - K(3.33329491539E-1);
-    const V r = p * z * x + x;
+    const V inv = K(1) / (den * ns);
+    const V t = num * (ns * inv);  // num / den
+    const V zz = t * t;
+    const V pp = ((K(8.05374449538e-2) * zz - K(1.38776856032E-1)) * zz + K(1.99777106478E-1)) * zz - K(3.33329491539E-1);
+    const V f = K(2) * (off + (pp * zz * t + t)) * (den * inv);  // 2 atan / n
 #endif
-    return c2v * K(1.5707963267948966) + c1 * K(0.7853981633974483) + r;
-}
-// rotation vector of a unit quaternion (short way round)
-inline V3 qlog3(V4 q) {
-    V sg = SEL((V)K(1), (V)K(-1), q.w < K(0));
-    V x = sg * q.x, y = sg * q.y, z = sg * q.z, w = sg * q.w;
-    V n = sqrt(x * x + y * y + z * z);
-    V ns = SEL(n, (V)K(1), n < K(1e-4));
-    V ws = SEL((V)K(1), w, n < K(1e-4));
-    V r = n / ws;
-    V f = SEL(K(2) * atan2_pos(n, w) / ns, K(2) / ws * (K(1) - r * r * K(1.0 / 3.0)), n < K(1e-4));
     return v3(f * x, f * y, f * z);
 }
 
-// Advance every chain by nsteps steps of dt from time t0 (the state in place), then write
-// the world points and point velocities at t0 + nsteps*dt to out[(g*NOUT + 6*j + c)*W + lane]
-// (j = point 0..NL, c = px, py, pz, vx, vy, vz).
 // The moving base (root frame) at time t: head rotation Rw, root spatial velocity (w, u) and
 // acceleration (aw, au, gravity folded in) in root coordinates, root world position.
 inline void base_state(const REAL t, const V3 hrot, const V3 htr, const V3 rxe, const V3 pivot, const V3 e,
-                       const V hstart, const V hdur, const V3 grav, const V3 root, M3* Rw, V3* w, V3* u,
+                       const V hstart, const V ihdur, const V3 grav, const V3 root, M3* Rw, V3* w, V3* u,
                        V3* aw, V3* au, V3* proot) {
 #if HEAD
-    V uu = (t - hstart) / hdur;
+    V uu = (t - hstart) * ihdur;
     const V inside = SEL((V)K(0), (V)K(1), (uu > K(0)) && (uu < K(1)));
-    uu = clamp(uu, K(0), K(1));
+    uu = SEL(SEL(uu, (V)K(0), uu < K(0)), (V)K(1), uu > K(1));  // clamp (a call in PoCL)
     const V s = uu * uu * uu * (K(10) - K(15) * uu + K(6) * uu * uu);
-    const V ds = inside * K(30) * uu * uu * (K(1) - uu) * (K(1) - uu) / hdur;
-    const V dds = inside * K(60) * uu * (K(1) - uu) * (K(1) - K(2) * uu) / (hdur * hdur);
+    const V ds = inside * K(30) * uu * uu * (K(1) - uu) * (K(1) - uu) * ihdur;
+    const V dds = inside * K(60) * uu * (K(1) - uu) * (K(1) - K(2) * uu) * (ihdur * ihdur);
     const M3 R = quat_mat(qexp3(scl3(s, hrot)));
     *Rw = R;
     const V3 Tl = mtv(R, htr);
@@ -226,8 +279,11 @@ inline void base_state(const REAL t, const V3 hrot, const V3 htr, const V3 rxe, 
     *au = sub3(sub3(scl3(dds, rt), scl3(ds * ds, cross3(hrot, Tl))), mtv(R, grav));
     *proot = add3(add3(mv(R, e), pivot), scl3(s, htr));
 #else
-    for (int k = 0; k < 9; ++k) Rw->a[k] = (V)K(0);
-    Rw->a[0] = Rw->a[4] = Rw->a[8] = (V)K(1);
+    M3 I;
+#define ID_(i, j) I.a[3 * i + j] = (V)K(i == j ? 1 : 0);
+    EACH9(ID_)
+#undef ID_
+    *Rw = I;
     *w = v3((V)K(0), (V)K(0), (V)K(0));
     *u = *w;
     *aw = *w;
@@ -236,9 +292,53 @@ inline void base_state(const REAL t, const V3 hrot, const V3 htr, const V3 rxe, 
 #endif
 }
 
+#if BOUNDARY && BSPRING
+// one frame of a boundary point's spring for coordinate k (see chain_steps): -> target + e
+inline V spring_step(const V tg, __global REAL* bs, const int k, const REAL H, const REAL p00, const REAL p01,
+                     const REAL p10, const REAL p11) {
+    const int n6 = (NL + 1) * 6;
+    const V e = LD(k, bs), de0 = LD(k + n6, bs), pt = LD(k + 2 * n6, bs), pr = LD(k + 3 * n6, bs);
+    const V rate = (tg - pt) / H;
+    const V de = de0 - (rate - pr);  // the target's velocity jumps, the point's does not
+    const V en = p00 * e + p01 * de;
+    ST(en, k, bs);
+    ST(p10 * e + p11 * de, k + n6, bs);
+    ST(tg, k + 2 * n6, bs);
+    ST(rate, k + 3 * n6, bs);
+    return tg + en;
+}
+#endif
+
+// Store the lanes of x to dst[off + lane * stride] for the nv valid lanes (chains < B).
+#if W == 1
+#define PUT(x, dst, off, stride) \
+    do { if (nv > 0) (dst)[(off)] = (OUT)(x); } while (0)
+#else
+#define PUT(x, dst, off, stride)                                                  \
+    do {                                                                          \
+        union { V v; REAL s[W]; } t_;                                             \
+        t_.v = (x);                                                               \
+        for (int l_ = 0; l_ < nv; ++l_) (dst)[(off) + (long)l_ * (stride)] = (OUT)t_.s[l_]; \
+    } while (0)
+#endif
+
+// Advance every chain by nsteps steps of dt from time t0 (the state in place, device layout),
+// then write frame f (of F) of the host's final arrays, for chains b < B:
+//   pts, vel: (B, F, NL+1, 3) world points and point velocities at t0 + nsteps*dt
+//   oq: (B, F, NL, 4), ow: (B, F, NL, 3) the joint state
+//   bnd: (B, F, NL+1, 2, 3) world boundary targets pts[j] + Rlink(min(j, NL-1)) boff[j, s]
+//        (BOUNDARY only; boff in the params layout, (NL+1)*6 values per chain); with BSPRING the
+//        boundary points instead: target + e, the offset e integrated exactly over the frame
+//        (length H) by the 2x2 propagator p.. of e'' = -ks e - kd e', the target moving linearly,
+//        as _chain_model.assemble_result does; bsp holds per chain, params layout, (NL+1)*6
+//        values each of e, e', the previous target and its rate (set by the host at t = 0)
 __kernel void chain_steps(__global const REAL* restrict params, const REAL t0, const REAL dt, const int nsteps,
                           const REAL gx, const REAL gy, const REAL gz, __global REAL* restrict state,
-                          __global REAL* restrict out) {
+                          const int f, const int F, const int B, __global OUT* restrict pts,
+                          __global OUT* restrict vel, __global OUT* restrict oq, __global OUT* restrict ow,
+                          __global const REAL* restrict boff, __global OUT* restrict bnd,
+                          __global REAL* restrict bsp, const REAL H, const REAL p00, const REAL p01,
+                          const REAL p10, const REAL p11) {
     const int g = get_global_id(0);
     __global const REAL* P = params;
     const int pb = g * NPARAM;
@@ -253,9 +353,10 @@ __kernel void chain_steps(__global const REAL* restrict params, const REAL t0, c
         qs[i].x = LD(sb, state); qs[i].y = LD(sb + 1, state); qs[i].z = LD(sb + 2, state); qs[i].w = LD(sb + 3, state);
         ws[i] = v3(LD(sb + 4, state), LD(sb + 5, state), LD(sb + 6, state));
     }
-    M3 Es[NL];
+    // stored 3x3 matrices element by element (copying an M3 out of an array of M3 is a memcpy call)
+    V Es[NL][9], DBS[NL][9];
+    S3 DAS[NL];
     V3 cwS[NL], cuS[NL], pwS[NL], puS[NL], DuS[NL];
-    M3 DAS[NL], DBS[NL];
 
     const V3 grav = v3((V)gx, (V)gy, (V)gz);
     const V3 root = v3(PCH(PC_ROOT), PCH(PC_ROOT + 1), PCH(PC_ROOT + 2));
@@ -264,11 +365,12 @@ __kernel void chain_steps(__global const REAL* restrict params, const REAL t0, c
     const V3 pivot = v3(PCH(PC_PIVOT), PCH(PC_PIVOT + 1), PCH(PC_PIVOT + 2));
     const V3 e = sub3(root, pivot);
     const V3 rxe = cross3(hrot, e);
-    const V hstart = PCH(PC_HSTART), hdur = PCH(PC_HDUR);
+    const V hstart = PCH(PC_HSTART), ihdur = K(1) / PCH(PC_HDUR);
 #if FORCING
     const V3 fpush = v3(PCH(PC_FORCE), PCH(PC_FORCE + 1), PCH(PC_FORCE + 2));
     const V3 wind = v3(PCH(PC_WIND), PCH(PC_WIND + 1), PCH(PC_WIND + 2));
     const V drag = PCH(PC_DRAG), fstart = PCH(PC_START), fdur = PCH(PC_DUR);
+    const V ifdur = K(1) / SEL(fdur, (V)K(1), fdur <= K(0));
     const V gamp = PCH(PC_GAMP), gom = PCH(PC_GFREQ), gph = PCH(PC_GPHASE);
 #endif
 
@@ -284,17 +386,20 @@ __kernel void chain_steps(__global const REAL* restrict params, const REAL t0, c
         V3 w0, u0, aw0, au0;
         M3 Rw0;
         V3 proot;
-        base_state(t, hrot, htr, rxe, pivot, e, hstart, hdur, grav, root, &Rw0, &w0, &u0, &aw0, &au0, &proot);
-        for (int it = 0; it < NIT; ++it) {
-        V3 w = w0, u = u0, aw = aw0, au = au0;
-        M3 Rw = Rw0;
+        base_state(t, hrot, htr, rxe, pivot, e, hstart, ihdur, grav, root, &Rw0, &w0, &u0, &aw0, &au0, &proot);
 #if FORCING
-        V xe = (t - fstart) / SEL(fdur, (V)K(1), fdur <= K(0));
+        V xe = (t - fstart) * ifdur;
         V sx = sinpi(xe);
         V env = SEL((V)K(0), sx * sx, (fdur > K(0)) && (xe >= K(0)) && (xe <= K(1)));
         V eg = env * (K(1) + gamp * sin(gom * t + gph));
-        const V3 fp = scl3(eg, fpush);
-        const V3 wv = scl3(eg, wind);
+        // the push force and the wind, in root coordinates (then carried down the chain)
+        const V3 fp0 = mtv(Rw0, scl3(eg, fpush));
+        const V3 wv0 = mtv(Rw0, scl3(eg, wind));
+#endif
+        for (int it = 0; it < NIT; ++it) {
+        V3 w = w0, u = u0, aw = aw0, au = au0;
+#if FORCING
+        V3 fp = fp0, wv = wv0;
 #endif
         // ---- pass 1: velocities and bias forces, root to tip
         for (int i = 0; i < NL; ++i) {
@@ -305,9 +410,10 @@ __kernel void chain_steps(__global const REAL* restrict params, const REAL t0, c
             }
             const M3 R = quat_mat(qs[i]);
             M3 E;
-            for (int a = 0; a < 3; ++a)
-                for (int b = 0; b < 3; ++b) E.a[3 * a + b] = R.a[3 * b + a];
-            Es[i] = E;
+#define TR_(i, j) E.a[3 * i + j] = R.a[3 * j + i];
+            EACH9(TR_)
+#undef TR_
+            PUT_M3(Es[i], E);
 #if MIDPOINT
             const V3 om = it ? add3(ws[i], scl3((V)(K(0.5) * dt), qdP[i])) : ws[i];
 #else
@@ -326,26 +432,30 @@ __kernel void chain_steps(__global const REAL* restrict params, const REAL t0, c
             V3 pw = add3(cross3(w, hw), cross3(u, hu));
             V3 pu = cross3(w, hu);
 #if FORCING
-            Rw = mm(Rw, R);
-            // COM velocity, w x c = (-w.z cy, 0, w.x cy)
-            const V3 vc = mv(Rw, v3(u.x - w.z * cy, u.y, u.z + w.x * cy));
-            const V3 F = add3(scl3(PLINK(i, PL_WT), fp), scl3(drag, sub3(wv, vc)));
-            const V3 f = mtv(Rw, F);
+            // push and wind in link coordinates; COM velocity, w x c = (-w.z cy, 0, w.x cy)
+            fp = mv(E, fp);
+            wv = mv(E, wv);
+            const V3 vc = v3(u.x - w.z * cy, u.y, u.z + w.x * cy);
+            const V3 fl = add3(scl3(PLINK(i, PL_WT), fp), scl3(drag, sub3(wv, vc)));
             // p -= (c x f, f)
-            pw.x -= cy * f.z;
-            pw.z += cy * f.x;
-            pu = sub3(pu, f);
+            pw.x -= cy * fl.z;
+            pw.z += cy * fl.x;
+            pu = sub3(pu, fl);
 #endif
             pwS[i] = pw;
             puS[i] = pu;
         }
-        // ---- pass 2: articulated inertias, tip to root
+        // ---- pass 2: articulated inertias, tip to root. With D = A + dt c I, the ball joint's
+        // Ia = IA - U D^-1 U^T (U = [A; B^T]) is [[dtc D^-1 A, dtc D^-1 B], [., C - B^T D^-1 B]]
+        // (A - A D^-1 A = dtc D^-1 A since A D^-1 = I - dtc D^-1), products without cancellation.
         S3 A, C;
         M3 Bm;
         V3 pAw, pAu;
         A.xx = A.yy = A.zz = A.xy = A.xz = A.yz = (V)K(0);
         C = A;
-        for (int k = 0; k < 9; ++k) Bm.a[k] = (V)K(0);
+#define Z_(i, j) Bm.a[3 * i + j] = (V)K(0);
+        EACH9(Z_)
+#undef Z_
         pAw = v3((V)K(0), (V)K(0), (V)K(0));
         pAu = pAw;
         for (int i = NL - 1; i >= 0; --i) {
@@ -369,7 +479,8 @@ __kernel void chain_steps(__global const REAL* restrict params, const REAL t0, c
             const V3 uv = v3(-kk * phi.x - cc * ws[i].x - pAw.x, -kk * phi.y - cc * ws[i].y - pAw.y,
                              -kk * phi.z - cc * ws[i].z - pAw.z);
             // D = A + dt c I, inverted by cofactors
-            const V dxx = A.xx + dt * cc, dyy = A.yy + dt * cc, dzz = A.zz + dt * cc;
+            const V dtc = dt * cc;
+            const V dxx = A.xx + dtc, dyy = A.yy + dtc, dzz = A.zz + dtc;
             S3 Di;
             Di.xx = dyy * dzz - A.yz * A.yz;
             Di.yy = dxx * dzz - A.xz * A.xz;
@@ -379,23 +490,27 @@ __kernel void chain_steps(__global const REAL* restrict params, const REAL t0, c
             Di.yz = A.xy * A.xz - dxx * A.yz;
             const V idet = K(1) / (dxx * Di.xx + A.xy * Di.xy + A.xz * Di.xz);
             Di.xx *= idet; Di.yy *= idet; Di.zz *= idet; Di.xy *= idet; Di.xz *= idet; Di.yz *= idet;
-            const M3 Dm = s2m(Di);
-            const M3 DA = mm(Dm, s2m(A));
-            const M3 DB = mm(Dm, Bm);
+            // DA = D^-1 A (symmetric: D^-1 and A commute), DB = D^-1 B
+            S3 DA;
+            DA.xx = Di.xx * A.xx + Di.xy * A.xy + Di.xz * A.xz;
+            DA.yy = Di.xy * A.xy + Di.yy * A.yy + Di.yz * A.yz;
+            DA.zz = Di.xz * A.xz + Di.yz * A.yz + Di.zz * A.zz;
+            DA.xy = Di.xx * A.xy + Di.xy * A.yy + Di.xz * A.yz;
+            DA.xz = Di.xx * A.xz + Di.xy * A.yz + Di.xz * A.zz;
+            DA.yz = Di.xy * A.xz + Di.yy * A.yz + Di.yz * A.zz;
+            const M3 DB = mm(s2m(Di), Bm);
             const V3 Du = sv(Di, uv);
             DAS[i] = DA;
-            DBS[i] = DB;
+            PUT_M3(DBS[i], DB);
             DuS[i] = Du;
             if (i == 0) break;
-            // Ia = IA - U D^-1 U^T with U = [A; B^T]
-            const M3 Am = s2m(A);
-            const M3 ADA = mm(Am, DA);
-            const M3 ADB = mm(Am, DB);
             S3 Aa, Ca;
-            Aa.xx = A.xx - ADA.a[0]; Aa.yy = A.yy - ADA.a[4]; Aa.zz = A.zz - ADA.a[8];
-            Aa.xy = A.xy - ADA.a[1]; Aa.xz = A.xz - ADA.a[2]; Aa.yz = A.yz - ADA.a[5];
+            Aa.xx = dtc * DA.xx; Aa.yy = dtc * DA.yy; Aa.zz = dtc * DA.zz;
+            Aa.xy = dtc * DA.xy; Aa.xz = dtc * DA.xz; Aa.yz = dtc * DA.yz;
             M3 Ba;
-            for (int k = 0; k < 9; ++k) Ba.a[k] = Bm.a[k] - ADB.a[k];
+#define SC_(i, j) Ba.a[3 * i + j] = dtc * DB.a[3 * i + j];
+            EACH9(SC_)
+#undef SC_
             // B^T DB, symmetric part only
 #define BTDB(i0, j0) (Bm.a[i0] * DB.a[j0] + Bm.a[3 + i0] * DB.a[3 + j0] + Bm.a[6 + i0] * DB.a[6 + j0])
             Ca.xx = C.xx - BTDB(0, 0); Ca.yy = C.yy - BTDB(1, 1); Ca.zz = C.zz - BTDB(2, 2);
@@ -405,7 +520,7 @@ __kernel void chain_steps(__global const REAL* restrict params, const REAL t0, c
             const V3 paw = add3(add3(pAw, sv(Aa, cw)), add3(mv(Ba, cu), sv(A, Du)));
             const V3 pau = add3(add3(pAu, mtv(Ba, cw)), add3(sv(Ca, cu), mtv(Bm, Du)));
             // to the parent: rotate by E^T, shift by r = (0, ry, 0)
-            const M3 E = Es[i];
+            const M3 E = GET_M3(Es[i]);
             const S3 A2 = sandwich_s(E, Aa);
             const M3 B2 = sandwich_g(E, Ba);
             const S3 C2 = sandwich_s(E, Ca);
@@ -435,10 +550,10 @@ __kernel void chain_steps(__global const REAL* restrict params, const REAL t0, c
                 au.x -= ry * aw.z;
                 au.z += ry * aw.x;
             }
-            const M3 E = Es[i];
+            const M3 E = GET_M3(Es[i]);
             aw = add3(mv(E, aw), cwS[i]);
             au = add3(mv(E, au), cuS[i]);
-            const V3 qdd = sub3(DuS[i], add3(mv(DAS[i], aw), mv(DBS[i], au)));
+            const V3 qdd = sub3(DuS[i], add3(sv(DAS[i], aw), mv(GET_M3(DBS[i]), au)));
             aw = add3(aw, qdd);
 #if MIDPOINT
             if (it == 0) {
@@ -449,7 +564,8 @@ __kernel void chain_steps(__global const REAL* restrict params, const REAL t0, c
             const V3 om = add3(ws[i], scl3((V)dt, qdd));
             ws[i] = om;
             V4 qn = qmul(qs[i], qexp3(scl3((V)dt, om)));
-            const V inv = rsqrt(qn.x * qn.x + qn.y * qn.y + qn.z * qn.z + qn.w * qn.w);
+            // |qn| = 1 to rounding (both factors are unit): one Newton step of 1/sqrt from 1
+            const V inv = K(1.5) - K(0.5) * (qn.x * qn.x + qn.y * qn.y + qn.z * qn.z + qn.w * qn.w);
             qn.x *= inv; qn.y *= inv; qn.z *= inv; qn.w *= inv;
             qs[i] = qn;
         }
@@ -460,26 +576,67 @@ __kernel void chain_steps(__global const REAL* restrict params, const REAL t0, c
         ST(qs[i].x, sb, state); ST(qs[i].y, sb + 1, state); ST(qs[i].z, sb + 2, state); ST(qs[i].w, sb + 3, state);
         ST(ws[i].x, sb + 4, state); ST(ws[i].y, sb + 5, state); ST(ws[i].z, sb + 6, state);
     }
-    // ---- world points and point velocities at the end time
+    // ---- the host's arrays: joint state, world points, point velocities, boundary targets
+    const int nv = min(W, B - g * W);
+    const long b0 = (long)g * W;  // the group's first chain
+    {
+        const long sq = (long)F * NL * 4, sw = (long)F * NL * 3;
+        const long oq0 = (b0 * F + f) * NL * 4, ow0 = (b0 * F + f) * NL * 3;
+        for (int i = 0; i < NL; ++i) {
+            PUT(qs[i].x, oq, oq0 + 4 * i, sq); PUT(qs[i].y, oq, oq0 + 4 * i + 1, sq);
+            PUT(qs[i].z, oq, oq0 + 4 * i + 2, sq); PUT(qs[i].w, oq, oq0 + 4 * i + 3, sq);
+            PUT(ws[i].x, ow, ow0 + 3 * i, sw); PUT(ws[i].y, ow, ow0 + 3 * i + 1, sw);
+            PUT(ws[i].z, ow, ow0 + 3 * i + 2, sw);
+        }
+    }
     {
         M3 R;
         V3 w, u, aw, au, p;
-        base_state(t0 + (REAL)nsteps * dt, hrot, htr, rxe, pivot, e, hstart, hdur, grav, root, &R, &w, &u, &aw, &au, &p);
+        base_state(t0 + (REAL)nsteps * dt, hrot, htr, rxe, pivot, e, hstart, ihdur, grav, root, &R, &w, &u, &aw, &au, &p);
         V3 vp = mv(R, u);
         V3 ww = mv(R, w);
-        const int ob = g * NOUT;
-        ST(p.x, ob, out); ST(p.y, ob + 1, out); ST(p.z, ob + 2, out);
-        ST(vp.x, ob + 3, out); ST(vp.y, ob + 4, out); ST(vp.z, ob + 5, out);
+        const long sp = (long)F * (NL + 1) * 3;
+        const long op0 = (b0 * F + f) * (NL + 1) * 3;
+#if BOUNDARY
+        const long sbd = (long)F * (NL + 1) * 6;
+        const long ob0 = (b0 * F + f) * (NL + 1) * 6;
+        const int bb = g * (NL + 1) * 6;
+#if BSPRING
+#define NB6 ((NL + 1) * 6)
+        const int sb4 = g * NB6 * 4;
+#define SPRING(tg, c) spring_step((tg), bsp, sb4 + (c), H, p00, p01, p10, p11)
+#else
+#define SPRING(tg, c) (tg)
+#endif
+#define BPUT(j, Rl)                                                                            \
+        for (int s_ = 0; s_ < 2; ++s_) {                                                       \
+            const int k_ = bb + 6 * (j) + 3 * s_;                                               \
+            const V3 bt = add3(p, mv((Rl), v3(LD(k_, boff), LD(k_ + 1, boff), LD(k_ + 2, boff)))); \
+            const int c_ = 6 * (j) + 3 * s_;                                                   \
+            PUT(SPRING(bt.x, c_), bnd, ob0 + c_, sbd);                                           \
+            PUT(SPRING(bt.y, c_ + 1), bnd, ob0 + c_ + 1, sbd);                                   \
+            PUT(SPRING(bt.z, c_ + 2), bnd, ob0 + c_ + 2, sbd);                                   \
+        }
+#endif
+        PUT(p.x, pts, op0, sp); PUT(p.y, pts, op0 + 1, sp); PUT(p.z, pts, op0 + 2, sp);
+        PUT(vp.x, vel, op0, sp); PUT(vp.y, vel, op0 + 1, sp); PUT(vp.z, vel, op0 + 2, sp);
         for (int i = 0; i < NL; ++i) {
             R = mm(R, quat_mat(qs[i]));
+#if BOUNDARY
+            BPUT(i, R);  // point i, in the frame of link i
+#endif
             ww = add3(ww, mv(R, ws[i]));
             const V l = PLINK(i, PL_LEN);
             const V3 seg = v3(-l * R.a[1], -l * R.a[4], -l * R.a[7]);
             vp = add3(vp, cross3(ww, seg));
             p = add3(p, seg);
-            const int o = ob + 6 * (i + 1);
-            ST(p.x, o, out); ST(p.y, o + 1, out); ST(p.z, o + 2, out);
-            ST(vp.x, o + 3, out); ST(vp.y, o + 4, out); ST(vp.z, o + 5, out);
+            const long o = op0 + 3 * (i + 1);
+            PUT(p.x, pts, o, sp); PUT(p.y, pts, o + 1, sp); PUT(p.z, pts, o + 2, sp);
+            PUT(vp.x, vel, o, sp); PUT(vp.y, vel, o + 1, sp); PUT(vp.z, vel, o + 2, sp);
         }
+#if BOUNDARY
+        BPUT(NL, R);  // the tip, in the frame of the last link
+#undef BPUT
+#endif
     }
 }

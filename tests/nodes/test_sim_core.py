@@ -295,6 +295,46 @@ def test_opencl_matches_numpy_with_forcing():
 
 
 @needs_cl
+@pytest.mark.parametrize("precision", ["float32", "float64"])
+def test_opencl_chain_bits_independent_of_lane_neighbours(precision):
+    # chain 3 spins fast enough (dt |omega| > 0.5 rad) to take qexp's library path; its lane
+    # neighbours must keep the bits they get alone (chunked runs rely on it)
+    B, L = 16, 8
+    model = random_batch(B, L, seed=3)
+    drive = forced_drive(B, L)
+    q0 = qexp(np.random.default_rng(4).normal(size=(B, L, 3)) * 0.1)
+    w0 = np.zeros((B, L, 3))
+    w0[3, :, 1] = 800.0
+    kw = dict(dt=DT, steps_per_frame=3, n_frames=2, precision=precision)
+    together = simulate_opencl(model, drive, q0, w0, **kw)
+    for b in (0, 2, 15):
+        alone = simulate_opencl(model.subset([b]), drive.subset([b]), q0[[b]], w0[[b]], **kw)
+        assert np.array_equal(alone.points[0], together.points[b])
+        assert np.array_equal(alone.q[0], together.q[b])
+
+
+@needs_cl
+def test_opencl_float32_matches_numpy_with_soft_boundary():
+    B, L = 5, 6
+    model = random_batch(B, L, seed=6)
+    off = np.zeros((B, L + 1, 2, 3))
+    off[..., 0, 0], off[..., 1, 0] = -0.004, 0.004
+    soft = ChainBatch(
+        **{**model.__dict__, "boundary_offsets": off, "boundary_stiffness": 400.0, "boundary_damping": 5.0}
+    )
+    drive = forced_drive(B, L)
+    q0 = qexp(np.zeros((B, L, 3)))
+    w0 = np.zeros((B, L, 3))
+    kw = dict(dt=DT, steps_per_frame=20, n_frames=4)
+    ref = simulate_reference(soft, drive, q0, w0, **kw)
+    r32 = simulate_opencl(soft, drive, q0, w0, precision="float32", **kw)
+    assert r32.boundary.dtype == np.float64 and r32.points.dtype == np.float64
+    assert np.abs(r32.boundary - ref.boundary).max() < 1e-5
+    assert np.abs(r32.points - ref.points).max() < 1e-5
+    np.testing.assert_allclose(r32.head_pose, ref.head_pose, atol=1e-6)
+
+
+@needs_cl
 def test_opencl_progress_and_cancel():
     model, drive, q0, w0 = hc16_batch(16)
     seen = []
