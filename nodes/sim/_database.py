@@ -18,7 +18,7 @@ from hairgraph.errors import NodeInputError
 from hairgraph.types import HairModel, ImpulseDesigns, MotionDB
 from hairgraph.types.motion import FORCE, HEAD_MOVE, REGION_NAMES, WIND
 
-from ._chain_model import ChainBatch, ChainDrive, SimResult, equilibrium_rest_rotations, styled_state
+from ._chain_model import ChainBatch, ChainDrive, equilibrium_rest_rotations, styled_state
 
 GRAVITY = np.array([0.0, -9.81, 0.0])
 
@@ -146,7 +146,7 @@ def unit_starts(n_frames: int, frames_per_unit: int, stride: int) -> np.ndarray:
 
 
 def cut_units(
-    sim: SimResult,
+    parts: list[dict],
     designs: ImpulseDesigns,
     hair: HairModel,
     *,
@@ -157,27 +157,41 @@ def cut_units(
 ) -> MotionDB:
     """Cut each design's trajectory into units of F frames.
 
-    sim: SimResult over D*K chains (design-major) and N frames
+    parts: the simulated chunks in design order, each a dict of points, velocities
+        (C, N, L+1, 3), boundary (C, N, L+1, 2, 3) and head_pose (C, N, 4, 4) for its
+        C = D_c * K chains (design-major)
     returns: MotionDB with S = D * U units, points (S, F, K, L+1, 3) float32, ...
+
+    Each chunk is written straight into the database's float32 arrays: no concatenated
+    float64 copy of the whole batch is ever made (at 10x the demo that is gigabytes).
     """
     D, K = designs.n_designs, hair.n_locks
-    N = sim.points.shape[1]
+    N = parts[0]["points"].shape[1]
     starts = unit_starts(N, frames_per_unit, stride)
     U, F = len(starts), frames_per_unit
     frame_idx = starts[:, None] + np.arange(F)[None, :]  # (U, F)
-
-    def units(a):  # (D*K, N, ...) -> (D*U, F, K, ...)
-        a = np.asarray(a).reshape(D, K, N, *a.shape[2:])
-        a = np.moveaxis(a, 1, 2)  # (D, N, K, ...)
-        return a[:, frame_idx].reshape(D * U, F, K, *a.shape[3:]).astype(np.float32)
-
-    head = np.asarray(sim.head_pose).reshape(D, K, N, 4, 4)[:, 0]  # the head is one per design
-    boundary = sim.boundary if sim.boundary is not None else np.repeat(sim.points[:, :, :, None], 2, axis=3)
+    shapes = {k: parts[0][k].shape[2:] for k in ("points", "velocities", "boundary")}
+    out = {k: np.empty((D * U, F, K, *shp), np.float32) for k, shp in shapes.items()}
+    head = np.empty((D * U, F, 4, 4), np.float32)
+    d0 = 0
+    for part in parts:
+        Dc = part["points"].shape[0] // K
+        rows = slice(d0 * U, (d0 + Dc) * U)
+        for k in out:
+            a = part[k].reshape(Dc, K, N, *shapes[k])
+            # (Dc, K, U, F, ...) -> (Dc, U, F, K, ...), converted to float32 as it is copied
+            win = a[:, :, : U * F].reshape(Dc, K, U, F, *shapes[k]) if stride == F else a[:, :, frame_idx]
+            out[k][rows].reshape(Dc, U, F, K, *shapes[k])[...] = np.moveaxis(win, 1, 3)
+        hp = part["head_pose"].reshape(Dc, K, N, 4, 4)[:, 0]  # the head is one per design
+        head[rows] = hp[:, frame_idx].reshape(Dc * U, F, 4, 4)
+        d0 += Dc
+    if d0 != D:
+        raise ValueError(f"the chunks hold {d0} designs, expected {D}")
     return MotionDB(
-        points=units(sim.points),
-        velocities=units(sim.velocities),
-        boundary=units(boundary),
-        head_pose=head[:, frame_idx].reshape(D * U, F, 4, 4).astype(np.float32),
+        points=out["points"],
+        velocities=out["velocities"],
+        boundary=out["boundary"],
+        head_pose=head,
         unit_design=np.repeat(np.arange(D, dtype=np.int32), U),
         unit_start_frame=np.tile(starts.astype(np.int32) + 1, D),  # frame 1 ends at t = 1/fps
         lock_ids=tuple(hair.lock_ids),

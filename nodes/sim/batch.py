@@ -10,7 +10,7 @@ from hairgraph import In, NodeInputError, Out, Param, node
 from hairgraph.limits import check_memory
 from hairgraph.types import HairModel, ImpulseDesigns, MotionDB
 
-from ._chain_model import SimResult, check_stability
+from ._chain_model import check_stability
 from ._database import batch_drive, batch_model, cut_units, estimate_bytes, unit_starts
 
 FPS = 24.0
@@ -112,17 +112,12 @@ class SimBatch:
             for a, b in zip(bounds[:-1], bounds[1:])
         ]
         parts = ctx.map(simulate_chunk, chunks, label="designs", message=f"{D * K} chains, {n_frames} frames ({use})")
-        sim = SimResult(
-            **{k: np.concatenate([p[k] for p in parts]) for k in ("points", "velocities", "boundary", "head_pose")}
-        )
         ran = precision if use == "opencl" else "float64"
-        if not (np.all(np.isfinite(sim.points)) and np.all(np.isfinite(sim.velocities))):
-            raise NodeInputError("the simulation produced non-finite positions: a design's forces are too strong")
         db = cut_units(
-            sim, impulses, model, frames_per_unit=frames_per_unit, stride=unit_stride, fps=FPS, precision=ran
+            parts, impulses, model, frames_per_unit=frames_per_unit, stride=unit_stride, fps=FPS, precision=ran
         )
-        if not math.isfinite(float(np.abs(db.points).max())):
-            raise NodeInputError("non-finite database")
+        if not (np.isfinite(db.points).all() and np.isfinite(db.velocities).all()):
+            raise NodeInputError("the simulation produced non-finite positions: a design's forces are too strong")
         return {"db": db}
 
 

@@ -105,3 +105,14 @@ def test_the_midpoint_scheme_is_a_choice_of_the_node(hair):
     b = simulate(hair, imp, scheme="midpoint")
     assert a.points.shape == b.points.shape and np.all(np.isfinite(b.points))
     assert 0 < np.abs(a.points - b.points).max() < 0.02  # the same motion, integrated differently
+
+
+def test_overlapping_units_share_their_frames(hair):
+    imp = designs([{"kind": "wind", "direction": [1, 0, 0], "magnitude": 3.0}, STILL])
+    db = simulate(hair, imp, unit_stride=3)  # 12 frames: units start at 0, 3, 6
+    assert db.unit_start_frame.tolist() == [1, 4, 7, 1, 4, 7]
+    assert np.array_equal(db.points[1, 0], db.points[0, 3])  # the same trajectory frame
+    assert np.array_equal(db.boundary[2, 1], db.boundary[1, 4])
+    assert np.array_equal(db.velocities[4, 0], db.velocities[3, 3])
+    wide = simulate(hair, imp)  # units every 5 frames: the same trajectory, cut differently
+    assert np.array_equal(wide.points[1, 0], db.points[1, 2])  # frame 5 of design 0
