@@ -143,6 +143,10 @@ class Evaluator:
             fn(event, info)
 
     def _on_graph_change(self, event: str, info: dict) -> None:
+        if event == "node_renamed":  # same node, same key: only the id it is filed under moves
+            for memo in (self._keys, self._fingerprints):
+                if info["old"] in memo:
+                    memo[info["node"]] = memo.pop(info["old"])
         for nid in info.get("dirty", ()):
             self._keys.pop(nid, None)
 

@@ -125,6 +125,28 @@ class Graph:
         self._topo.remove_node(node_id)
         self._emit("node_removed", node=node_id, dirty=dirty)
 
+    def rename(self, node_id: str, new_id: str) -> None:
+        """Give a node another readable id; its wires follow. A node's id is not part of
+        any cache key, so nothing is dirtied: only references to the old id move."""
+        n = self._node(node_id)
+        if new_id == node_id:
+            return
+        if not isinstance(new_id, str) or not NODE_ID_RE.match(new_id):
+            raise GraphError(f"node id {str(new_id)[:80]!r} must be a slug: letters, digits, '_' or '-'")
+        if new_id in self.nodes:
+            raise GraphError(f"there is already a node {new_id!r}")
+
+        def moved(e: Edge) -> Edge:
+            return Edge(
+                new_id if e.src == node_id else e.src, e.src_port, new_id if e.dst == node_id else e.dst, e.dst_port
+            )
+
+        self._inputs = {(moved(e).dst, e.dst_port): moved(e) for e in self._inputs.values()}
+        self.nodes = {(new_id if k == node_id else k): v for k, v in self.nodes.items()}
+        n.id = new_id
+        nx.relabel_nodes(self._topo, {node_id: new_id}, copy=False)
+        self._emit("node_renamed", node=new_id, old=node_id, dirty=set())
+
     def _node(self, node_id: str) -> NodeInstance:
         try:
             return self.nodes[node_id]

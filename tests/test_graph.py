@@ -84,3 +84,30 @@ def test_events_name_what_is_dirty(registry):
     g.remove("a")
     assert events[-1] == ("node_removed", {"a"})
     assert [e.as_list() for e in g.edges] == []
+
+
+def test_rename_moves_the_wires_and_keeps_the_cache(registry, counter):
+    from hairgraph.evaluate import Evaluator
+
+    g = Graph(registry)
+    g.add("test.source", "s", value=2.0, counter=counter.path, tag="s")
+    g.add("test.add", "a", k=1.0, counter=counter.path, tag="a")
+    g.connect("s.out", "a.a")
+    ev = Evaluator(g)
+    assert ev.pull("a.out") == 3.0
+    events = []
+    g.subscribe(lambda e, i: events.append((e, i.get("old"), i["node"])))
+    g.rename("s", "hair_source")
+    assert events == [("node_renamed", "s", "hair_source")]
+    assert [e.as_list() for e in g.edges] == [["hair_source", "out", "a", "a"]]
+    assert ev.pull("a.out") == 3.0 and counter() == {"s": 1, "a": 1}  # nothing recomputed
+    g.set("hair_source.value", 5.0)
+    assert ev.pull("a.out") == 6.0
+    with pytest.raises(GraphError, match="already a node"):
+        g.rename("hair_source", "a")
+    with pytest.raises(GraphError, match="slug"):
+        g.rename("a", "not ok")
+    g.add("test.add", "b")
+    g.connect("a.out", "b.a")
+    with pytest.raises(GraphError, match="cycle"):  # the topology followed the rename
+        g.connect("b.out", "a.b")
