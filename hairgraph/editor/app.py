@@ -5,8 +5,10 @@ autosave to a recovery file every minute and the recovery offer when one is left
 a crash, the dirty-document prompt on close) and live evaluation: every change that
 dirties nodes schedules a job on the ``EvalThread`` (debounced, and cancelling a
 running one, so a slider drag never queues work), and the worker's events become node
-badges, the panel's status line and the viewers' data. Prompts go through ``ask`` so
-tests can answer them.
+badges, the panel's status line and the viewers' data. A node rename (double-click its
+title, or Edit > Rename…, F2) re-files everything the window keeps by node id and
+evaluates nothing: ids are not part of cache keys. Prompts go through ``ask`` so tests
+can answer them.
 """
 
 from __future__ import annotations
@@ -16,7 +18,7 @@ import os
 import time
 from pathlib import Path
 
-from PySide6.QtCore import QEventLoop, QPointF, QSettings, QStandardPaths, Qt, QTimer, Signal, Slot
+from PySide6.QtCore import QEvent, QEventLoop, QPointF, QSettings, QStandardPaths, Qt, QTimer, Signal, Slot
 from PySide6.QtGui import QAction, QGuiApplication, QKeySequence
 from PySide6.QtWidgets import (
     QApplication,
@@ -24,6 +26,7 @@ from PySide6.QtWidgets import (
     QFileDialog,
     QInputDialog,
     QLabel,
+    QLineEdit,
     QMainWindow,
     QMenu,
     QMessageBox,
@@ -72,6 +75,8 @@ class MainWindow(QMainWindow):
         self.last_computed: list[str] = []
         self.last_cached: list[str] = []
         self.gen = 0
+        self._job_ids: dict[str, str] = {}  # renames since the current job was submitted: job id -> id now
+        self.rename_editor: QLineEdit | None = None
         self._autosaved_revision = -1
         self.auto_eval = auto_eval
 
@@ -106,6 +111,7 @@ class MainWindow(QMainWindow):
         self.doc.undo.cleanChanged.connect(self._on_clean_changed)
         self.scene.selectionChanged.connect(self._on_selection)
         self.scene.message.connect(self.show_message)
+        self.scene.rename_requested.connect(self.start_rename)
         self.panel.message.connect(self.show_message)
         self.view.request_add.connect(self.open_search)
         self.view.node_menu_requested = self._node_menu
@@ -172,6 +178,7 @@ class MainWindow(QMainWindow):
         self.a_dup = A("&Duplicate", self.duplicate, "Ctrl+D")
         self.a_delete = A("&Delete", self.delete_selection, QKeySequence.Delete)
         self.a_delete.setShortcuts([QKeySequence.Delete, QKeySequence(Qt.Key_Backspace)])
+        self.a_rename = A("&Rename…", lambda: self.start_rename(), "F2", "give the selected node another id")
         self.a_select_all = A("Select &All", self.select_all, QKeySequence.SelectAll)
         self.a_frame = A("&Frame All", lambda: self.view.frame_all(), "Home")
         self.a_preset = A("Save Selection as &Subgraph Preset…", self.save_selection_preset)
@@ -183,7 +190,15 @@ class MainWindow(QMainWindow):
         self.a_auto.setChecked(self.auto_eval)
         self.a_locks = A("&Lock Editor…", self.open_lock_editor)
         self.a_sketch = A("&Sketch Tool…", self.open_sketch_tool)
-        for a in (self.a_copy, self.a_paste, self.a_dup, self.a_delete, self.a_select_all, self.a_cancel):
+        for a in (
+            self.a_copy,
+            self.a_paste,
+            self.a_dup,
+            self.a_delete,
+            self.a_rename,
+            self.a_select_all,
+            self.a_cancel,
+        ):
             a.setShortcutContext(Qt.WidgetWithChildrenShortcut)
             self.view.addAction(a)
 
@@ -207,6 +222,7 @@ class MainWindow(QMainWindow):
             self.a_paste,
             self.a_dup,
             self.a_delete,
+            self.a_rename,
             None,
             self.a_select_all,
             self.a_frame,
@@ -502,6 +518,7 @@ class MainWindow(QMainWindow):
         m.addAction(self.a_copy)
         m.addAction(self.a_dup)
         m.addAction(self.a_delete)
+        m.addAction(self.a_rename)
         m.addSeparator()
         m.addAction(self.a_preset)
         n = self.graph.nodes[node_id]
@@ -524,6 +541,71 @@ class MainWindow(QMainWindow):
             self.doc.disconnect(e)
         self.doc.remove_nodes(ids)
         self.doc.undo.endMacro()
+
+    def start_rename(self, node_id: str | None = None) -> QLineEdit | None:
+        """Open the inline editor over a node's title (the selected node by default):
+        Enter renames, Escape or leaving it cancels."""
+        node_id = node_id or self.selected_node()
+        item = self.scene.items_by_id.get(node_id) if node_id else None
+        if item is None:
+            self.show_message("select one node to rename it")
+            return None
+        self.cancel_rename()
+        self.scene.select_nodes([node_id])
+        self.view.ensureVisible(item, 20, 20)
+        rect = self.view.mapFromScene(item.mapToScene(item.title_rect())).boundingRect()
+        ed = QLineEdit(node_id, self.view.viewport())
+        ed.setObjectName("renameEditor")
+        ed.setToolTip("a slug: letters, digits, '_' or '-' · Enter renames, Esc cancels")
+        ed.setGeometry(rect.x(), rect.y(), max(rect.width(), 120), max(rect.height(), ed.sizeHint().height()))
+        ed.selectAll()
+        done = {"v": False}
+
+        def finish(apply: bool):
+            if done["v"]:
+                return
+            done["v"] = True
+            text = ed.text().strip()
+            if self.rename_editor is ed:
+                self.rename_editor = None
+            ed.hide()
+            ed.deleteLater()
+            self.view.setFocus()
+            if apply:
+                self.rename_node(node_id, text)
+
+        ed.returnPressed.connect(lambda: finish(True))
+        ed.editingFinished.connect(lambda: finish(False))  # focus left without Enter: cancel
+        ed.cancel = lambda: finish(False)
+        ed.installEventFilter(self)
+        ed.show()
+        ed.setFocus()
+        self.rename_editor = ed
+        return ed
+
+    def cancel_rename(self):
+        if self.rename_editor is not None:
+            self.rename_editor.cancel()
+
+    def eventFilter(self, obj, e):
+        if obj is self.rename_editor and e.type() == QEvent.KeyPress and e.key() == Qt.Key_Escape:
+            self.cancel_rename()
+            return True
+        return super().eventFilter(obj, e)
+
+    def rename_node(self, node_id: str, new_id: str) -> bool:
+        """Rename through the undo stack; a refused name shows the reason and changes
+        nothing. True when the node was renamed."""
+        if node_id not in self.graph.nodes:
+            return False
+        try:
+            renamed = self.doc.rename(node_id, new_id)
+        except HairgraphError as e:
+            self.show_message(f"cannot rename {node_id}: {getattr(e, 'reason', None) or e}")
+            return False
+        if renamed:
+            self.show_message(f"renamed {node_id} to {new_id}", 3000)
+        return renamed
 
     def copy(self):
         ids = self.scene.selected_node_ids()
@@ -581,7 +663,36 @@ class MainWindow(QMainWindow):
         self.refresh_viewers()
         self.schedule_eval()
 
+    def _on_rename(self, old: str, new: str):
+        """Everything kept by node id follows; nothing is dirtied or evaluated."""
+        for d in (self.outputs, self.states, self.last_seconds):
+            if old in d:
+                d[new] = d.pop(old)
+        self.last_computed = [new if n == old else n for n in self.last_computed]
+        self.last_cached = [new if n == old else n for n in self.last_cached]
+        # Events and results of a job already submitted still carry the old id.
+        for k, v in self._job_ids.items():
+            if v == old:
+                self._job_ids[k] = new
+        if old not in self._job_ids and old not in self._job_ids.values():
+            self._job_ids[old] = new
+        # The worker keeps nothing by node id (its memory cache is keyed by content).
+        if self.panel.node_id == new:
+            self.panel.set_status(self._status_text(new))
+        ed = getattr(self, "lock_editor", None)
+        if ed is not None and getattr(ed, "node_id", None) == old:
+            ed.node_id = new
+            ed.setWindowTitle(f"Lock editor — {new}")
+        self.transition.set_node(self.graph, self.selected_node())
+        self.refresh_viewers()
+
+    def _job_id(self, nid: str) -> str:
+        """A node id in the current job's events, as it is called now."""
+        return self._job_ids.get(nid, nid)
+
     def _on_graph_change(self, event: str, info: dict):
+        if event == "node_renamed":
+            self._on_rename(info["old"], info["node"])
         if event == "node_removed":
             self.outputs.pop(info["node"], None)
             self.states.pop(info["node"], None)
@@ -604,18 +715,20 @@ class MainWindow(QMainWindow):
             self._eval_timer.start()
 
     def targets(self) -> list[str]:
-        """What the viewers can show: every node that is not an export, and is not only
-        feeding exports (exports write files: they run from the command line)."""
+        """What the viewers can show: every node that is not an export (exports write
+        files: they run from the command line). Every one of them, not only the last: a
+        pull stops at the first cached node, and an upstream node the viewers show (after
+        an undo back to a cached state, say) must not keep a stale value. A node already
+        in the memory cache costs a dictionary lookup."""
         g = self.graph
-        keep = [nid for nid, n in g.nodes.items() if not n.type.side_effect]
-        feeds = {e.src for e in g.edges if not g.nodes[e.dst].type.side_effect}
-        return sorted(n for n in keep if n not in feeds)
+        return sorted(nid for nid, n in g.nodes.items() if not n.type.side_effect)
 
     def evaluate_now(self):
         self._eval_timer.stop()
         if self.worker.busy():
             self.worker.cancel()  # superseded: the worker runs only the newest job next
         self.gen += 1
+        self._job_ids = {}
         self.last_computed, self.last_cached = [], []
         targets = self.targets()
         if not targets:
@@ -670,6 +783,7 @@ class MainWindow(QMainWindow):
         return s
 
     def _on_node_event(self, gen, event, nid, info):
+        nid = self._job_id(nid) if gen == self.gen else nid
         if gen != self.gen or nid not in self.graph.nodes:
             return
         if event == "node_started":
@@ -703,9 +817,11 @@ class MainWindow(QMainWindow):
         self.progress.hide()
         if result is not None:
             for nid, outs in result.outputs.items():
+                nid = self._job_id(nid)
                 if nid in self.graph.nodes:
                     self.outputs[nid] = outs
             for nid, st in result.stats.items():
+                nid = self._job_id(nid)
                 # Memory hits emit no event (the engine keeps that path bare): mark them here.
                 if st.cached and self.states.get(nid, ("",))[0] != "ok" and nid in self.graph.nodes:
                     t = self.last_seconds.get(nid)

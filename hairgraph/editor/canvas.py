@@ -3,7 +3,11 @@
 Nodes are drawn as cards with typed, coloured ports and a state badge; wires are cubic
 curves coloured by their type. The scene never edits itself: dragging from a port asks
 ``Graph.check_edge`` (shown live, with the refusal reason beside the cursor) and pushes
-a command to the Document; the Graph's change event then adds the wire. The view zooms
+a command to the Document; the Graph's change event then adds the wire. Grabbing a fed
+input picks its wire up; dropping it on another input moves it (one undo step), on empty
+space removes it, and a refused drop leaves it where it was. Double-clicking a node's
+title asks to rename it (``rename_requested``); a rename re-files the item, its wires
+and the selection under the new id (``node_renamed``). The view zooms
 about the cursor, pans with the middle button (or Alt+drag), box-selects on empty space,
 and frames all with F. Items cache their painting so a few hundred nodes stay fluid.
 """
@@ -216,7 +220,15 @@ class NodeItem(QGraphicsObject):
         super().mouseReleaseEvent(e)
         self.gscene.end_move()
 
+    def title_rect(self) -> QRectF:
+        """The header's text area, in item coordinates (where the rename editor opens)."""
+        return QRectF(4, 2, NODE_W - 30, HEADER_H - 4)
+
     def mouseDoubleClickEvent(self, e):
+        if e.button() == Qt.LeftButton and e.pos().y() <= HEADER_H:
+            self.gscene.rename_requested.emit(self.node_id)
+            e.accept()
+            return
         self.gscene.node_activated.emit(self.node_id)
         super().mouseDoubleClickEvent(e)
 
@@ -235,8 +247,12 @@ class WireItem(QGraphicsPathItem):
         self.setZValue(0)
         self.setFlag(QGraphicsItem.ItemIsSelectable)
         self.colour = src.colour
-        self.setToolTip(f"{edge.src}.{edge.src_port} → {edge.dst}.{edge.dst_port} ({src.tname})")
+        self.set_edge(edge)
         self.update_path()
+
+    def set_edge(self, edge: Edge):
+        self.edge = edge
+        self.setToolTip(f"{edge.src}.{edge.src_port} → {edge.dst}.{edge.dst_port} ({self.src.tname})")
 
     def update_path(self):
         self.setPath(wire_path(self.src.anchor(), self.dst.anchor()))
@@ -261,6 +277,7 @@ class GraphScene(QGraphicsScene):
     """Mirrors ``doc.graph``: one NodeItem per node, one WireItem per edge."""
 
     node_activated = Signal(str)
+    rename_requested = Signal(str)  # double-click on a node's title
     message = Signal(str)
 
     def __init__(self, doc, parent=None):
@@ -269,6 +286,7 @@ class GraphScene(QGraphicsScene):
         self.items_by_id: dict[str, NodeItem] = {}
         self.wires: dict[tuple[str, str], WireItem] = {}
         self._drag_src: PortItem | None = None
+        self._pickup: Edge | None = None  # the wire picked up from a fed input while dragging
         self._drag_wire: QGraphicsPathItem | None = None
         self._drag_label: QGraphicsSimpleTextItem | None = None
         self._move_start: dict[str, tuple[float, float]] | None = None
@@ -284,6 +302,7 @@ class GraphScene(QGraphicsScene):
         self.items_by_id.clear()
         self.wires.clear()
         self._drag_wire = self._drag_label = self._drag_src = None
+        self._pickup = None
         g = self.doc.graph
         auto = self._auto_layout()
         for nid in g.nodes:
@@ -347,6 +366,8 @@ class GraphScene(QGraphicsScene):
             item = self.items_by_id.pop(nid, None)
             if item is not None:
                 self.removeItem(item)
+        elif event == "node_renamed":
+            self._rename_item(info["old"], nid)
         elif event == "edge_added":
             self._add_wire(info["edge"])
         elif event == "edge_removed":
@@ -356,6 +377,27 @@ class GraphScene(QGraphicsScene):
             pos = self.doc.graph.nodes[nid].ui.get("pos") if nid in self.doc.graph.nodes else None
             if item is not None and pos and (item.pos().x(), item.pos().y()) != (pos[0], pos[1]):
                 item.setPos(pos[0], pos[1])
+
+    def _rename_item(self, old: str, new: str):
+        """Re-file a node's item and its wires under the new id (the item, so its
+        selection and position, stays)."""
+        item = self.items_by_id.pop(old, None)
+        if item is None:
+            return
+        item.node_id = new
+        self.items_by_id[new] = item
+        for key in [k for k in self.wires if k[0] == old or self.wires[k].edge.src == old]:
+            w = self.wires.pop(key)
+            e = w.edge
+            w.set_edge(Edge(new if e.src == old else e.src, e.src_port, new if e.dst == old else e.dst, e.dst_port))
+            self.wires[(w.edge.dst, w.edge.dst_port)] = w
+        if self._pickup is not None and old in (self._pickup.src, self._pickup.dst):
+            p = self._pickup
+            self._pickup = Edge(new if p.src == old else p.src, p.src_port, new if p.dst == old else p.dst, p.dst_port)
+        if self._move_start and old in self._move_start:
+            self._move_start[new] = self._move_start.pop(old)
+        item._update_tooltip()
+        item.update()
 
     # selection helpers ------------------------------------------------------------
     def selected_node_ids(self) -> list[str]:
@@ -400,13 +442,17 @@ class GraphScene(QGraphicsScene):
         out, inp = (a, b) if a.is_output else (b, a)
         return Edge(out.node.node_id, out.name, inp.node.node_id, inp.name)
 
-    def refusal(self, edge: Edge) -> str | None:
+    def refusal(self, edge: Edge, without: Edge | None = None) -> str | None:
         """Why ``edge`` cannot be made (Graph.check_edge's reason), or None. An input that
-        is already fed is not a reason: dropping there replaces the wire."""
+        is already fed is not a reason: dropping there replaces the wire; ``without`` is a
+        wire being moved, judged as if it were gone."""
         g = self.doc.graph
-        if g.input_edge(edge.dst, edge.dst_port) is not None:
+        drop = [e for e in (without, g.input_edge(edge.dst, edge.dst_port)) if e is not None]
+        if drop:
             g = g.copy()
-            g.disconnect(f"{edge.dst}.{edge.dst_port}")
+            for e in drop:
+                if g.input_edge(e.dst, e.dst_port) == e:
+                    g.disconnect(e)
         try:
             g.check_edge(edge)
         except HairgraphError as e:
@@ -417,14 +463,18 @@ class GraphScene(QGraphicsScene):
         if e.button() == Qt.LeftButton:
             port = self.port_at(e.scenePos())
             if port is not None:
+                pickup = None
                 if not port.is_output and (port.node.node_id, port.name) in self.wires:
-                    # Grabbing a fed input picks its wire up from the output end.
+                    # Grabbing a fed input picks its wire up from the output end. The Graph
+                    # keeps the wire until the drop decides (move, remove or leave it), so a
+                    # move is one undo step.
                     w = self.wires[(port.node.node_id, port.name)]
-                    self.doc.disconnect(w.edge)
-                    port = w.src if w.src.scene() is self else None
-                    if port is None:
+                    if w.src.scene() is not self:
                         return
+                    pickup, port = w.edge, w.src
+                    w.setVisible(False)
                 self._start_drag(port)
+                self._pickup = pickup
                 e.accept()
                 return
         super().mousePressEvent(e)
@@ -448,7 +498,7 @@ class GraphScene(QGraphicsScene):
             reason = None
             if target is not None and target is not self._drag_src:
                 edge = self.candidate_edge(self._drag_src, target)
-                reason = "connect an output to an input" if edge is None else self.refusal(edge)
+                reason = "connect an output to an input" if edge is None else self.refusal(edge, self._pickup)
                 pos = target.anchor()
             path = wire_path(a, pos) if self._drag_src.is_output else wire_path(pos, a)
             self._drag_wire.setPath(path)
@@ -463,17 +513,25 @@ class GraphScene(QGraphicsScene):
     def mouseReleaseEvent(self, e):
         if self._drag_src is not None:
             target = self.port_at(e.scenePos())
-            src = self._drag_src
+            src, pickup = self._drag_src, self._pickup
             self.removeItem(self._drag_wire)
             self.removeItem(self._drag_label)
-            self._drag_src = self._drag_wire = self._drag_label = None
+            self._drag_src = self._drag_wire = self._drag_label = self._pickup = None
+            if pickup is not None and (pickup.dst, pickup.dst_port) in self.wires:
+                self.wires[(pickup.dst, pickup.dst_port)].setVisible(True)
+            if pickup is not None and self.doc.graph.input_edge(pickup.dst, pickup.dst_port) != pickup:
+                pickup = None  # the wire went meanwhile (an undo during the drag)
             if target is not None and target is not src:
                 edge = self.candidate_edge(src, target)
-                reason = "connect an output to an input" if edge is None else self.refusal(edge)
+                reason = "connect an output to an input" if edge is None else self.refusal(edge, pickup)
                 if reason:
                     self.message.emit(f"cannot connect: {reason}")
+                elif pickup is not None:
+                    self.doc.rewire(pickup, edge)
                 else:
                     self.doc.connect(edge)
+            elif pickup is not None and target is None:
+                self.doc.disconnect(pickup)  # a picked-up wire dropped on empty space: removed
             e.accept()
             return
         super().mouseReleaseEvent(e)

@@ -404,6 +404,10 @@ class ParamPanel(QWidget):
         self.widgets[name].set_invalid(None)
 
     def _on_change(self, event: str, info: dict):
+        if event == "node_renamed" and info.get("old") == self.node_id and self.node_id is not None:
+            self.node_id = info["node"]  # same node, same widgets: only the id moves
+            self.header.setText(self.node_id)
+            return
         if info.get("node") != self.node_id:
             return
         if event == "node_removed":

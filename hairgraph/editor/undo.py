@@ -1,11 +1,11 @@
 """The editor's document: one Graph, its undo stack, and every edit as an undoable command.
 
 Every change the user makes goes through a ``QUndoCommand`` here that calls the
-Graph's own methods (add/remove/connect/disconnect/set/set_ui), so the Graph stays the
+Graph's own methods (add/remove/rename/connect/disconnect/set/set_ui), so the Graph stays the
 single source of truth: the canvas and the panels never change themselves, they redraw
 from the Graph's change events, and undo is simply the inverse Graph call. Consecutive
 edits of one parameter (a slider drag) merge into one step; a move of many nodes is one
-step; paste and "replace a wire" are macros.
+step; paste, "replace a wire" and "move a wire to another input" are macros.
 """
 
 from __future__ import annotations
@@ -69,6 +69,31 @@ class Document(QObject):
 
     def disconnect(self, edge: Edge) -> None:
         self.undo.push(ConnectCommand(self, edge, connect=False))
+
+    def rewire(self, old: Edge, new: Edge) -> None:
+        """Move the wire ``old`` to ``new`` (a wire picked up from a fed input and dropped
+        on another one): one undo step, whatever ``new``'s input was fed by before."""
+        if old == new:
+            return
+        self.undo.beginMacro(f"rewire {old.src}.{old.src_port} -> {new.dst}.{new.dst_port}")
+        try:
+            if self.graph.input_edge(old.dst, old.dst_port) == old:
+                self.undo.push(ConnectCommand(self, old, connect=False))
+            self.connect(new)
+        finally:
+            self.undo.endMacro()
+
+    def rename(self, node_id: str, new_id: str) -> bool:
+        """Give a node another id (one undo step). Raises GraphError with the reason for
+        a refused name (not a slug, taken, no such node) and changes nothing then; False
+        when the name is the same."""
+        if new_id == node_id and node_id in self.graph.nodes:
+            return False
+        # The Graph's own check decides: apply first (it raises, nothing pushed), then
+        # push a command whose first redo is the rename already done.
+        self.graph.rename(node_id, new_id)
+        self.undo.push(RenameCommand(self, node_id, new_id, applied=True))
+        return True
 
     def set_param(self, node_id: str, name: str, value) -> None:
         """Validated first (raises ParamError with the reason), then pushed."""
@@ -199,6 +224,22 @@ class ConnectCommand(QUndoCommand):
 
     def undo(self):
         self._do(not self.forward)
+
+
+class RenameCommand(QUndoCommand):
+    def __init__(self, doc: Document, old: str, new: str, *, applied: bool = False):
+        super().__init__(f"rename {old} -> {new}")
+        self.doc, self.old, self.new = doc, old, new
+        self._applied = applied  # the rename was done before the push: skip the first redo
+
+    def redo(self):
+        if self._applied:
+            self._applied = False
+            return
+        self.doc.graph.rename(self.old, self.new)
+
+    def undo(self):
+        self.doc.graph.rename(self.new, self.old)
 
 
 class SetParamCommand(QUndoCommand):

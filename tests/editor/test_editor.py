@@ -76,6 +76,8 @@ def test_build_edit_undo_redo_only_downstream(make_window, test_registry, qtbot)
     assert spin.value() == 1.0  # the panel follows undo
     assert w.wait_for_evaluation(20) == "ok"
     assert w.outputs[add]["out"] == 2.0
+    # back to a cached state: the viewers see fresh values upstream too, nothing stale or dirty
+    assert w.outputs[src2]["out"] == 1.0 and w.scene.items_by_id[src2].state != "dirty"
     w.doc.undo.redo()
     assert w.wait_for_evaluation(20) == "ok"
     assert w.outputs[add]["out"] == 6.0
@@ -264,3 +266,159 @@ def test_lock_editor_adds_mirrors_and_deletes_locks_and_the_strands_rebuild(make
     assert len(json.loads(layout.read_text())["locks"]) == n0 + 1
     w.doc.undo.undo()  # the layout change is one undoable parameter edit
     assert w.graph.get("strands.layout") == "builtin:default"
+
+
+def _title_pos(w, nid):
+    from hairgraph.editor.canvas import HEADER_H
+
+    item = w.scene.items_by_id[nid]
+    return w.view.mapFromScene(item.mapToScene(QPointF(40, HEADER_H / 2)))
+
+
+def test_rename_from_the_title_follows_everywhere_and_recomputes_nothing(make_window, test_registry, qtbot):
+    w = make_window(test_registry)
+    src, add, src2 = _build(qtbot, w)
+    assert w.wait_for_evaluation(20) == "ok"
+    w.scene.select_nodes([src])
+    item = w.scene.items_by_id[src]
+    n_undo = w.doc.undo.count()
+
+    # double-click the title, type the new id, Enter
+    qtbot.mouseDClick(w.view.viewport(), Qt.LeftButton, pos=_title_pos(w, src))
+    ed = w.rename_editor
+    assert ed is not None and ed.isVisible() and ed.text() == src and ed.selectedText() == src
+    qtbot.keyClicks(ed, "hair_source")
+    qtbot.keyClick(ed, Qt.Key_Return)
+    assert w.rename_editor is None
+    new = "hair_source"
+    assert new in w.graph.nodes and src not in w.graph.nodes
+    assert {(e.src, e.dst, e.dst_port) for e in w.graph.edges} == {(new, add, "a"), (src2, add, "b")}
+    # the same item, re-filed: title, wires, selection, panel, outputs and states follow
+    assert w.scene.items_by_id[new] is item and item.node_id == new and src not in w.scene.items_by_id
+    assert f"<b>{new}</b>" in item.toolTip()
+    wire = w.scene.wires[(add, "a")]
+    assert wire.edge == Edge(new, "out", add, "a") and wire.src.node is item and new in wire.toolTip()
+    assert w.scene.selected_node_ids() == [new] and w.selected_node() == new
+    assert w.panel.node_id == new and w.panel.header.text() == new
+    assert "up to date" in w.panel.status.text()
+    assert src not in w.outputs and w.outputs[new]["out"] == 1.0
+    assert w.states[new][0] == "ok" and item.state == "ok"
+    assert w.doc.undo.count() == n_undo + 1
+    # nothing was dirtied, nothing is scheduled, and an evaluation serves everything cached
+    assert not w._eval_timer.isActive()
+    w.evaluate_now()
+    assert w.wait_for_evaluation(20) == "ok"
+    assert w.last_computed == []
+    assert "evaluated: 0 computed, 3 cached" in w.status_label.text()  # every node, from memory
+    assert w.outputs[add]["out"] == 2.0
+
+    # the panel edits the renamed node
+    w.panel.widgets["value"].spin.setValue(4.0)
+    assert w.graph.get(f"{new}.value") == 4.0
+    assert w.wait_for_evaluation(20) == "ok"
+    assert sorted(w.last_computed) == sorted([new, add]) and w.outputs[add]["out"] == 5.0
+    w.doc.undo.undo()
+    assert w.graph.get(f"{new}.value") == 1.0
+    assert w.wait_for_evaluation(20) == "ok"
+
+    # undo / redo the rename: the old and the new id come back, wires and panel follow
+    w.doc.undo.undo()
+    assert src in w.graph.nodes and new not in w.graph.nodes
+    assert w.scene.items_by_id[src] is item and item.node_id == src
+    assert w.scene.wires[(add, "a")].edge.src == src and w.panel.node_id == src
+    assert src in w.outputs and new not in w.outputs and src in w.states and new not in w.states
+    w.doc.undo.redo()
+    assert new in w.graph.nodes and w.scene.wires[(add, "a")].edge.src == new and w.panel.header.text() == new
+    assert w.wait_for_evaluation(20) in ("ok", "idle")
+    w.evaluate_now()
+    assert w.wait_for_evaluation(20) == "ok" and w.last_computed == []
+
+
+def test_rename_refused_or_cancelled_changes_nothing(make_window, test_registry, qtbot):
+    w = make_window(test_registry)
+    src, add, src2 = _build(qtbot, w)
+    before = dumps(w.graph)
+    n_undo = w.doc.undo.count()
+    w.scene.select_nodes([src])
+
+    # Edit > Rename… (F2, on the canvas) opens the same editor
+    w.view.setFocus()
+    w.a_rename.trigger()
+    ed = w.rename_editor
+    assert ed is not None and ed.text() == src
+    qtbot.keyClicks(ed, src2)  # taken
+    qtbot.keyClick(ed, Qt.Key_Return)
+    assert "cannot rename" in w.statusBar().currentMessage()
+    assert f"already a node '{src2}'" in w.statusBar().currentMessage()
+    assert dumps(w.graph) == before and w.doc.undo.count() == n_undo
+
+    ed = w.start_rename(src)
+    qtbot.keyClicks(ed, "not ok")  # not a slug
+    qtbot.keyClick(ed, Qt.Key_Return)
+    assert "must be a slug" in w.statusBar().currentMessage()
+    assert dumps(w.graph) == before and w.doc.undo.count() == n_undo
+    assert w.scene.items_by_id[src].node_id == src
+
+    ed = w.start_rename(src)
+    qtbot.keyClicks(ed, "other")
+    qtbot.keyClick(ed, Qt.Key_Escape)  # cancelled
+    assert w.rename_editor is None
+    ed = w.start_rename(src)
+    qtbot.keyClick(ed, Qt.Key_Return)  # the same name: nothing to do
+    assert dumps(w.graph) == before and w.doc.undo.count() == n_undo
+
+    w.scene.clearSelection()
+    assert w.start_rename() is None and "select one node" in w.statusBar().currentMessage()
+
+
+def test_rename_while_evaluating_keeps_the_result(make_window, test_registry, qtbot):
+    w = make_window(test_registry)
+    src = w.add_node("test.source", (-300, 0))
+    slow = w.add_node("test.slow", (0, 0), {"seconds": 0.6})
+    assert w.scene.try_connect(f"{src}.out", f"{slow}.a") is None
+    qtbot.waitUntil(lambda: w.scene.items_by_id[slow].state == "computing", timeout=5000)
+    assert w.rename_node(slow, "slowpoke")
+    assert w.wait_for_evaluation(10) == "ok"
+    # the job ran on the old id: its events and outputs land on the renamed node
+    assert w.states["slowpoke"][0] == "ok" and w.scene.items_by_id["slowpoke"].state == "ok"
+    assert "slowpoke" in w.outputs and slow not in w.outputs and slow not in w.states
+
+
+def test_moving_a_wire_to_another_input_is_one_undo_step(make_window, test_registry, qtbot):
+    w = make_window(test_registry)
+    src, add, src2 = _build(qtbot, w)
+    add2 = w.add_node("test.add", (300, 250))
+    qtbot.wait(10)
+    w.view.frame_all()
+    start = {(e.src, e.dst, e.dst_port) for e in w.graph.edges}
+    n = w.doc.undo.count()
+
+    # pick the wire up at add.a and drop it on add2.a: one step
+    _drag(qtbot, w, _port_pos(w, add, "a", False), _port_pos(w, add2, "a", False))
+    moved = {(src, add2, "a"), (src2, add, "b")}
+    assert {(e.src, e.dst, e.dst_port) for e in w.graph.edges} == moved
+    assert set(w.scene.wires) == {(add2, "a"), (add, "b")} and all(x.isVisible() for x in w.scene.wires.values())
+    assert w.doc.undo.count() == n + 1
+    w.doc.undo.undo()
+    assert {(e.src, e.dst, e.dst_port) for e in w.graph.edges} == start
+    w.doc.undo.redo()
+    assert {(e.src, e.dst, e.dst_port) for e in w.graph.edges} == moved
+    w.doc.undo.undo()
+
+    # onto an input fed by another wire: it replaces that wire, still one step
+    _drag(qtbot, w, _port_pos(w, add, "a", False), _port_pos(w, add, "b", False))
+    assert {(e.src, e.dst, e.dst_port) for e in w.graph.edges} == {(src, add, "b")}
+    assert w.doc.undo.count() == n + 1
+    w.doc.undo.undo()
+    assert {(e.src, e.dst, e.dst_port) for e in w.graph.edges} == start
+
+    # dropped back on its own input: nothing happens; on empty space: removed (one step)
+    _drag(qtbot, w, _port_pos(w, add, "a", False), _port_pos(w, add, "a", False))
+    assert {(e.src, e.dst, e.dst_port) for e in w.graph.edges} == start and w.doc.undo.index() == n
+    assert w.scene.wires[(add, "a")].isVisible()
+    far = _port_pos(w, add2, "a", False) + QPoint(0, 120)
+    _drag(qtbot, w, _port_pos(w, add, "a", False), far)
+    assert {(e.src, e.dst, e.dst_port) for e in w.graph.edges} == {(src2, add, "b")}
+    assert w.doc.undo.index() == n + 1
+    w.doc.undo.undo()
+    assert {(e.src, e.dst, e.dst_port) for e in w.graph.edges} == start
