@@ -138,6 +138,25 @@ class DiskCache:
     def __contains__(self, key: str) -> bool:
         return self._path(key).exists()
 
+    def sweep_temporaries(self, older_than_s: float = 3600.0) -> int:
+        """Remove half-written entries a killed process left behind (``.*.tmp`` files
+        older than ``older_than_s``: a younger one may be another run's write in
+        progress). Returns how many were removed."""
+        import time
+
+        if not self.root.is_dir():
+            return 0
+        cutoff = time.time() - older_than_s
+        removed = 0
+        for tmp in self.root.glob("??/.*.tmp"):
+            try:
+                if tmp.stat().st_mtime < cutoff:
+                    tmp.unlink()
+                    removed += 1
+            except OSError:
+                pass
+        return removed
+
 
 def atomic_write_bytes(path: Path, blob: bytes) -> None:
     """Write ``blob`` to ``path`` so that readers (and a crash) see the old file or the

@@ -114,6 +114,8 @@ def cmd_run(args) -> int:
     except OSError as e:
         raise InputError(f"cannot create the output folder: {e.strerror or e}", file=str(out)) from None
     disk = None if args.no_cache else DiskCache(args.cache)
+    if disk is not None:
+        disk.sweep_temporaries()  # what a run killed mid-write left: never read, only clutter
     executor = None
     if args.scheduler or args.workers:
         from .distributed import DaskExecutor

@@ -107,3 +107,20 @@ def test_codec_round_trips_wire_types_without_pickle():
     back = data.decode(data.encode(v))
     assert isinstance(back["mesh"], HeadMesh) and back["n"] == (1, 2.5, None, "x")
     assert np.array_equal(back["mesh"].faces, [[0, 1, 2]])
+
+
+def test_half_written_entries_left_by_a_killed_run_are_swept(tmp_path):
+    import os
+    import time
+
+    disk = DiskCache(tmp_path)
+    disk.put("cd" * 32, {"v": np.zeros(3)})
+    old = tmp_path / "cd" / ".abc.hgc.x1.tmp"
+    young = tmp_path / "cd" / ".abc.hgc.x2.tmp"
+    old.write_bytes(b"half")
+    young.write_bytes(b"in progress")
+    past = time.time() - 7200
+    os.utime(old, (past, past))
+    assert disk.sweep_temporaries() == 1
+    assert not old.exists() and young.exists()  # a young one may be another run's write
+    assert disk.get("cd" * 32) is not None
