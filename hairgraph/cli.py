@@ -153,9 +153,13 @@ def cmd_run(args) -> int:
             f"report: {out / 'report.json'}\n"
         )
     if res.errors:
-        for nid, reason in sorted(res.errors.items()):
-            if not reason.startswith("not computed"):
-                sys.stderr.write(f"hairgraph: node {nid!r} failed: {reason}\n")
+        roots = [nid for nid, reason in sorted(res.errors.items()) if not reason.startswith("not computed")]
+        for nid in roots:
+            sys.stderr.write(f"hairgraph: node {nid!r} failed: {res.errors[nid]}\n")
+        # A node that refused its input (a broken sketch file, an empty mesh, a NaN) is bad
+        # input, exit 2, like a broken graph file; anything else is a failure, exit 1.
+        if roots and all(res.stats[nid].bad_input for nid in roots):
+            return EXIT_BAD_INPUT
         return EXIT_FAILED
     return EXIT_OK
 

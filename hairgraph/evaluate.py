@@ -27,7 +27,7 @@ import numpy as np
 
 from .cache import DiskCache, MemoryCache
 from .context import EvalContext
-from .errors import Cancelled, GraphError, HairgraphError, NodeFailed
+from .errors import Cancelled, GraphError, HairgraphError, NodeFailed, NodeInputError
 from .graph import Graph
 
 KEY_SCHEME = "hgkey1"
@@ -41,6 +41,7 @@ class NodeStats:
     cached: str | None = None  # None: computed now; "memory" or "disk": served from cache
     error: str | None = None
     warnings: list[str] = field(default_factory=list)
+    bad_input: bool = False  # the node refused its data or files (NodeInputError), no bug
 
     def as_report(self) -> dict:
         d = {"id": self.id, "type": self.type, "seconds": round(self.seconds, 6), "cached": self.cached is not None}
@@ -361,6 +362,7 @@ class Evaluator:
         except Exception as e:
             st.seconds = time.perf_counter() - t0
             st.error = _reason(e)
+            st.bad_input = isinstance(e, NodeInputError)
             st.warnings = ctx.warnings
             self._emit("node_failed", node=nid, stats=st)
             return None

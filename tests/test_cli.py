@@ -8,7 +8,7 @@ from hairgraph.fileformat import save
 from hairgraph.graph import Graph
 
 
-def _graph_file(registry, tmp_path, counter=None, fail=False):
+def _graph_file(registry, tmp_path, counter=None, fail=False, crash=False):
     g = Graph(registry)
     g.add("test.source", "s", value=2.0, counter=counter.path if counter else "")
     g.add("test.add", "a", k=1.0, counter=counter.path if counter else "")
@@ -16,7 +16,7 @@ def _graph_file(registry, tmp_path, counter=None, fail=False):
     g.connect("s.out", "a.a")
     g.connect("a.out", "w.a")
     if fail:
-        g.add("test.fail", "broken", reason="the lock layout is empty")
+        g.add("test.fail", "broken", reason="the lock layout is empty", crash=crash)
     p = tmp_path / "g.hgraph"
     save(g, p)
     return p
@@ -70,11 +70,11 @@ def test_bad_set_values_exit_2_with_one_line(run_cli, registry, tmp_path):
 
 
 def test_a_failing_node_exits_1_naming_it_and_still_runs_the_rest(run_cli, registry, tmp_path):
-    p = _graph_file(registry, tmp_path, fail=True)
+    p = _graph_file(registry, tmp_path, fail=True, crash=True)
     out = tmp_path / "out"
     res = run_cli("run", p, "--out", out)
     assert res.returncode == 1
-    assert "node 'broken' failed: the lock layout is empty" in res.stderr
+    assert "node 'broken' failed: RuntimeError: the lock layout is empty" in res.stderr
     assert (out / "result.txt").read_text() == "3.0"
     assert json.loads((out / "report.json").read_text())["errors"][0]["id"] == "broken"
 
@@ -120,3 +120,23 @@ def test_bench_engine_json(run_cli):
 def test_usage_errors_exit_2(run_cli):
     res = run_cli("frobnicate")
     assert res.returncode == 2 and "Traceback" not in res.stderr
+
+
+def test_a_node_refusing_its_input_is_bad_input_exit_2(run_cli, registry, tmp_path):
+    p = _graph_file(registry, tmp_path, fail=True)  # NodeInputError: a broken file, a NaN...
+    res = run_cli("run", p, "--out", tmp_path / "out")
+    assert res.returncode == 2
+    assert "node 'broken' failed: the lock layout is empty" in res.stderr and "Traceback" not in res.stderr
+    assert (tmp_path / "out" / "result.txt").read_text() == "3.0"  # the rest still ran
+
+
+def test_a_missing_sketch_file_in_a_real_graph_exits_2_naming_node_and_file(run_cli, tmp_path):
+    from tests.conftest import ROOT
+
+    res = run_cli(
+        "run", ROOT / "graphs" / "wind_demo.hgraph", "--out", tmp_path / "o", "--quiet",
+        "--set", 'sketches.paths=["sketches/missing.sketch.json"]',
+    )  # fmt: skip
+    assert res.returncode == 2
+    line = [ln for ln in res.stderr.splitlines() if "failed" in ln]
+    assert len(line) == 1 and "'sketches'" in line[0] and "missing.sketch.json" in line[0]

@@ -93,9 +93,12 @@ class Fail:
 
     a = In(float, optional=True)
     reason = Param("bad data")
+    crash = Param(False, doc="fail as a bug would (RuntimeError), not as bad input")
     out = Out(float)
 
-    def compute(self, a, *, reason):
+    def compute(self, a, *, reason, crash):
+        if crash:
+            raise RuntimeError(reason)
         raise NodeInputError(reason)
 
 
