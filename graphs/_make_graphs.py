@@ -143,7 +143,8 @@ def pipeline(g, head, layout, sketch_paths, *, name, database=SIDE_WIND, camera=
     g.add("match.project", "project")
     g.add("match.find", "find", th=0.6, mode="joint")  # one unit for all locks: coherent hair
     g.add("deform.rbf", "deform")
-    g.add("timeline.transition", "transition", c=1.0)
+    # units stretched to 0.3 frames a frame: each key's motion spreads over ~13 frames of the shot
+    g.add("timeline.transition", "transition", c=1.0, playback_rate=0.3)
     g.add("timeline.on_twos", "twos")
     g.add("render.thickness", "thickness")
     g.add("render.toon", "toon", width=W, height=H)

@@ -44,24 +44,36 @@ def shot_weights(key_frames: np.ndarray, n_frames: int, cs: list[float]) -> tupl
     return a, b, w
 
 
-def assemble(units: DeformedUnits, n_frames: int, cs: list[float]):
-    """(points (T, K, L+1, 3), boundary (T, K, L+1, 2, 3), head (T, 4, 4)) float64."""
+def assemble(units: DeformedUnits, n_frames: int, cs: list[float], rate: float = 1.0):
+    """(points (T, K, L+1, 3), boundary (T, K, L+1, 2, 3), head (T, 4, 4)) float64.
+
+    ``rate``: unit frames per shot frame. 1 plays a unit at the speed it was simulated
+    (the paper); below 1 stretches its few frames over more of the shot, the in-between
+    poses blended in angle space, so a key's motion does not come as a burst between
+    long, slow transitions. The matched frame still falls exactly on its key frame.
+    """
     kf = units.key_frames
     M, F, K = units.points.shape[:3]
     a, b, w = shot_weights(kf, n_frames, cs)
     t = np.arange(n_frames)
     lk = np.arange(K)
 
-    def local(unit):  # (T, K) the unit frame each lock shows at each shot frame
-        return np.clip(units.key_offset[unit] + (t - kf[unit])[:, None], 0, F - 1)
+    def sample(unit):  # the unit's (fractional) frame each lock shows at each shot frame
+        x = np.clip(units.key_offset[unit] + rate * (t - kf[unit])[:, None], 0, F - 1)  # (T, K)
+        i0 = np.floor(x).astype(np.int64)
+        i1 = np.minimum(i0 + 1, F - 1)
+        u = unit[:, None]
+        p0, p1 = units.points[u, i0, lk[None]], units.points[u, i1, lk[None]]
+        b0, b1 = units.boundary[u, i0, lk[None]], units.boundary[u, i1, lk[None]]
+        if rate == 1.0:  # whole frames: no blending, the exact simulated poses
+            return p0, b0
+        return blend_poses(p0, p1, b0, b1, x - i0)
 
-    la, lb = local(a), local(b)
-    ua, ub = a[:, None], b[:, None]
-    pa, pb = units.points[ua, la, lk[None]], units.points[ub, lb, lk[None]]
-    ba, bb = units.boundary[ua, la, lk[None]], units.boundary[ub, lb, lk[None]]
+    pa, ba = sample(a)
+    pb, bb = sample(b)
     pts, bnd = blend_poses(pa, pb, ba, bb, np.broadcast_to(w[:, None], (n_frames, K)))
-    lead_a = np.clip(units.key_offset[a, 0] + (t - kf[a]), 0, F - 1)
-    lead_b = np.clip(units.key_offset[b, 0] + (t - kf[b]), 0, F - 1)
+    lead_a = np.clip(np.rint(units.key_offset[a, 0] + rate * (t - kf[a])).astype(np.int64), 0, F - 1)
+    lead_b = np.clip(np.rint(units.key_offset[b, 0] + rate * (t - kf[b])).astype(np.int64), 0, F - 1)
     head = blend_head(units.head_pose[a, lead_a], units.head_pose[b, lead_b], w)
     return pts, bnd, head
 
@@ -77,13 +89,23 @@ def rest_pose(model: HairModel) -> tuple[np.ndarray, np.ndarray]:
     return model.rest_points.astype(np.float64), model.rest_points[:, :, None, :] + offsets
 
 
-def settle(pts, bnd, head, units: DeformedUnits, model: HairModel, n_frames: int, settle_frames: int, c: float):
+def settle(
+    pts,
+    bnd,
+    head,
+    units: DeformedUnits,
+    model: HairModel,
+    n_frames: int,
+    settle_frames: int,
+    c: float,
+    rate: float = 1.0,
+):
     """After the last key's unit has played out (every lock past its unit's last frame),
     ease from it to the rest pose over ``settle_frames`` with S(t). -> (pts, bnd, head)."""
     if settle_frames <= 0:
         return pts, bnd, head
     F = units.points.shape[1]
-    start = int(units.key_frames[-1] + (F - 1 - units.key_offset[-1]).max())
+    start = int(units.key_frames[-1] + np.ceil((F - 1 - units.key_offset[-1]).max() / rate))
     t = np.arange(n_frames)
     tau = np.clip((t - start) / float(settle_frames), 0.0, 1.0)
     w = np.where(t > start, transition_s(tau, c), 0.0)
@@ -112,12 +134,15 @@ class Transition:
     model = In(HairModel, doc="the hair model: lock groups and thickness")
     c = Param(1.0, min=1e-3, max=1e3, scale="log", doc="Eq. 4: large: close to linear; small: close to a step")
     c_per_transition = Param([], kind="list", doc="c for each transition between consecutive keys (empty: c for all)")
+    playback_rate = Param(
+        1.0, min=0.05, max=1.0, doc="unit frames per shot frame: 1 plays units as simulated; less stretches them"
+    )
     settle_frames = Param(
         24, min=0, max=100_000, doc="after the last key: frames to settle back to the style (0: hold)"
     )
     animation = Out(Animation, doc="T frames of K locks, with the camera per frame")
 
-    def compute(self, units, camera, model, *, c, c_per_transition, settle_frames, ctx):
+    def compute(self, units, camera, model, *, c, c_per_transition, playback_rate, settle_frames, ctx):
         T = camera.n_frames
         kf = units.key_frames
         M = units.n_keys
@@ -140,8 +165,10 @@ class Transition:
         else:
             cs = [float(c)] * max(M - 1, 0)
         ctx.progress(0.0, f"{T} frames")
-        pts, bnd, head = assemble(units, T, cs)
-        pts, bnd, head = settle(pts, bnd, head, units, model, T, settle_frames, cs[-1] if cs else float(c))
+        pts, bnd, head = assemble(units, T, cs, playback_rate)
+        pts, bnd, head = settle(
+            pts, bnd, head, units, model, T, settle_frames, cs[-1] if cs else float(c), playback_rate
+        )
         ctx.progress(1.0)
         anim = Animation(
             points=pts.astype(np.float32),

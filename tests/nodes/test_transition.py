@@ -93,7 +93,7 @@ def angle(p):
 def test_transition_places_blends_and_settles():
     u = units()
     anim = Transition().compute(
-        u, track(40), Model(), c=1.0, c_per_transition=[], settle_frames=0, ctx=EvalContext("t")
+        u, track(40), Model(), c=1.0, c_per_transition=[], settle_frames=0, playback_rate=1.0, ctx=EvalContext("t")
     )["animation"]
     assert anim.points.shape == (40, 2, 3, 3) and anim.points.dtype == np.float32
     assert anim.boundary.shape == (40, 2, 3, 2, 3) and anim.head_pose.shape == (40, 4, 4)
@@ -117,22 +117,31 @@ def test_transition_places_blends_and_settles():
 def test_small_c_is_a_cut_and_per_transition_c():
     u = units()
     anim = Transition().compute(
-        u, track(40), Model(), c=1.0, c_per_transition=[1e-3], settle_frames=0, ctx=EvalContext("t")
+        u, track(40), Model(), c=1.0, c_per_transition=[1e-3], settle_frames=0, playback_rate=1.0, ctx=EvalContext("t")
     )["animation"]
     a = angle(anim.points.astype(np.float64))
     assert np.isclose(a[15, 0], 0.1, atol=2e-2) and np.isclose(a[25, 0], np.pi / 2, atol=2e-2)
     with pytest.raises(NodeInputError, match="c_per_transition"):
         Transition().compute(
-            u, track(40), Model(), c=1.0, c_per_transition=[1.0, 2.0], settle_frames=0, ctx=EvalContext("t")
+            u,
+            track(40),
+            Model(),
+            c=1.0,
+            c_per_transition=[1.0, 2.0],
+            settle_frames=0,
+            playback_rate=1.0,
+            ctx=EvalContext("t"),
         )
     with pytest.raises(NodeInputError, match="shot has 20 frames"):
-        Transition().compute(u, track(20), Model(), c=1.0, c_per_transition=[], settle_frames=0, ctx=EvalContext("t"))
+        Transition().compute(
+            u, track(20), Model(), c=1.0, c_per_transition=[], settle_frames=0, playback_rate=1.0, ctx=EvalContext("t")
+        )
 
 
 def test_after_the_last_key_the_hair_settles_back_to_its_style():
     u = units()
     anim = Transition().compute(
-        u, track(60), Model(), c=1.0, c_per_transition=[], settle_frames=10, ctx=EvalContext("t")
+        u, track(60), Model(), c=1.0, c_per_transition=[], settle_frames=10, playback_rate=1.0, ctx=EvalContext("t")
     )["animation"]
     a = angle(anim.points.astype(np.float64))
     # the last unit plays out (its last frame shows at frame 30 + 2 - 2 = 30 for lock b, 32 for lock a) ...
@@ -142,4 +151,26 @@ def test_after_the_last_key_the_hair_settles_back_to_its_style():
     turn = np.diff(np.unwrap(a[32:43, 0]))  # the short way round, one direction, no overshoot
     assert np.all(turn > 0) or np.all(turn < 0)
     seg = np.linalg.norm(np.diff(anim.points.astype(np.float64), axis=2), axis=-1)
+    assert np.allclose(seg, 0.01, rtol=1e-6)
+
+
+def test_a_slower_playback_keeps_the_key_and_stretches_the_unit():
+    u = units()
+    kw = {"c": 1.0, "c_per_transition": [], "settle_frames": 0, "ctx": EvalContext("t")}
+    fast = angle(Transition().compute(u, track(40), Model(), playback_rate=1.0, **kw)["animation"].points.astype(float))
+    slow = angle(Transition().compute(u, track(40), Model(), playback_rate=0.5, **kw)["animation"].points.astype(float))
+    # at each key frame: the matched frame, whatever the rate
+    assert np.allclose(slow[10], fast[10], atol=1e-6) and np.allclose(slow[30], fast[30], atol=1e-6)
+    # after the last key lock a (matched at unit frame 0) reaches unit frame 2 two frames
+    # later at rate 1, four frames later at rate 1/2, passing through the in-between pose
+    assert np.isclose(fast[32, 0], np.pi / 2 + 0.1, atol=1e-6)
+    assert np.isclose(slow[34, 0], np.pi / 2 + 0.1, atol=1e-6)
+    assert np.isclose(slow[31, 0], np.pi / 2 + 0.025, atol=1e-6)  # unit frame 0.5: halfway in angle
+    seg = np.linalg.norm(
+        np.diff(
+            Transition().compute(u, track(40), Model(), playback_rate=0.5, **kw)["animation"].points.astype(float),
+            axis=2,
+        ),
+        axis=-1,
+    )
     assert np.allclose(seg, 0.01, rtol=1e-6)
