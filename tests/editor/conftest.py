@@ -15,15 +15,12 @@ pytest.importorskip("pytestqt")
 
 import hairgraph.editor  # noqa: E402,F401
 from hairgraph.registry import Registry  # noqa: E402
-from tests.support import counting_pack  # noqa: E402
 
 
 @pytest.fixture
-def test_registry() -> Registry:
-    r = Registry()
-    for cls in counting_pack.node_classes():
-        r.register(cls)
-    return r
+def test_registry(registry) -> Registry:
+    """The counting test nodes (tests/conftest.py's ``registry``), under the editor tests' name."""
+    return registry
 
 
 @pytest.fixture

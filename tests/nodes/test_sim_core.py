@@ -96,17 +96,7 @@ def test_forward_dynamics_matches_pinocchio(L, implicit_dt):
     w = rng.normal(size=(B, L, 3)) * 3
     ours = forward_dynamics(model, q, w, implicit_dt=implicit_dt)
     for b in range(B):
-        pm = pin.Model()
-        parent = 0
-        for i in range(L):
-            pos = model.root_positions[b] if i == 0 else np.array([0, -model.link_lengths[b, i - 1], 0])
-            jid = pm.addJoint(parent, pin.JointModelSpherical(), pin.SE3(np.eye(3), pos), f"j{i}")
-            com = np.array([0, -model.link_lengths[b, i] / 2, 0])
-            pm.appendBodyToJoint(
-                jid, pin.Inertia(model.masses[b, i], com, np.diag(model.inertias[b, i])), pin.SE3.Identity()
-            )
-            parent = jid
-        pm.gravity.linear = model.gravity
+        pm = _pin_model(pin, model, b)
         # our implicit damping term dt*c*I in D_i is Pinocchio's joint armature
         pm.armature = np.repeat(implicit_dt * model.damping[b], 3)
         tau = -model.stiffness[b, :, None] * qlog(qmul(qconj(model.rest_rotations[b]), q[b]))
