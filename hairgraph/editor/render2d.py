@@ -5,7 +5,8 @@ depth), through the pinhole camera of ``hairgraph.types.animation`` (position, t
 up, vertical fov; pixels from the top left, v down). It is what the frame viewer, the
 3D view, the lock editor and the sketch tool all look through: it needs no OpenGL, so
 it works the same on a desktop, offscreen in tests and in ``--screenshot``, and its
-projection is exactly the one the sketch format and the matcher use.
+projection is exactly the one the sketch format and the matcher use: ``Cam`` computes
+through ``hairgraph.types.Camera``, the project's one pinhole model.
 """
 
 from __future__ import annotations
@@ -17,9 +18,17 @@ import numpy as np
 from PySide6.QtCore import QPointF, Qt
 from PySide6.QtGui import QColor, QPainter, QPen, QPolygonF
 
+from hairgraph.types import Camera
+
 
 @dataclass
 class Cam:
+    """The editor's view camera: an orbiting pinhole without an image size, computing
+    through ``hairgraph.types.Camera`` at the size each call passes.
+
+    position, target: (3,) float world; up: (3,) float roughly up; fov_deg: vertical
+    """
+
     position: np.ndarray
     target: np.ndarray
     up: np.ndarray = field(default_factory=lambda: np.array([0.0, 1.0, 0.0]))
@@ -32,33 +41,35 @@ class Cam:
         d = np.array([math.cos(el) * math.sin(az), math.sin(el), math.cos(el) * math.cos(az)])
         return Cam(t + distance * d, t, np.array([0.0, 1.0, 0.0]), fov_deg)
 
+    def core(self, width: float = 1.0, height: float = 1.0) -> Camera:
+        """This view as the project's pinhole ``Camera`` over a ``width`` x ``height``
+        image (the editor's widgets pass their size per call). An ``up`` along the view
+        direction (looking straight up or down) is replaced by world +z, so the views
+        never refuse to draw; a camera at its own target still raises CameraError."""
+        pos = np.asarray(self.position, dtype=np.float64)
+        tgt = np.asarray(self.target, dtype=np.float64)
+        up = np.asarray(self.up, dtype=np.float64)
+        f = tgt - pos
+        nf, nu = float(np.linalg.norm(f)), float(np.linalg.norm(up))
+        if nf > 0 and (nu < 1e-12 or np.linalg.norm(np.cross(f / nf, up / nu)) < 1e-6):
+            up = np.array([0.0, 0.0, 1.0])
+        return Camera(pos, tgt, up, float(self.fov_deg), width, height)
+
     def basis(self):
-        f = np.asarray(self.target, float) - np.asarray(self.position, float)
-        f /= np.linalg.norm(f) or 1.0
-        r = np.cross(f, np.asarray(self.up, float))
-        if np.linalg.norm(r) < 1e-9:
-            r = np.cross(f, [0.0, 0.0, 1.0])
-        r /= np.linalg.norm(r)
-        u = np.cross(r, f)
-        return r, u, f
+        """(right, up, forward): (3,) float64 unit vectors, world space (up = -down of
+        ``Camera.basis``)."""
+        b = self.core().basis()
+        return b[0], -b[1], b[2]
 
     def project(self, pts: np.ndarray, width: float, height: float):
-        """pts (..., 3) world -> (uv (..., 2) pixels, depth (...,)); depth <= 0 is behind."""
-        r, u, f = self.basis()
-        d = np.asarray(pts, float) - np.asarray(self.position, float)
-        x, y, z = d @ r, d @ u, d @ f
-        focal = (height / 2.0) / math.tan(math.radians(self.fov_deg) / 2.0)
-        zz = np.where(z > 1e-6, z, 1e-6)
-        return np.stack([width / 2.0 + focal * x / zz, height / 2.0 - focal * y / zz], axis=-1), z
+        """pts (..., 3) world -> (uv (..., 2) float64 pixels, depth (...,) float64);
+        depth <= 0 is behind (such points are divided by a depth of 1e-6: far off the
+        image on their own side, never mirrored)."""
+        return self.core(width, height).project(pts, min_depth=1e-6)
 
     def ray(self, uv, width: float, height: float):
-        """The world ray (origin, unit direction) through pixel ``uv``."""
-        r, u, f = self.basis()
-        focal = (height / 2.0) / math.tan(math.radians(self.fov_deg) / 2.0)
-        x = (uv[0] - width / 2.0) / focal
-        y = -(uv[1] - height / 2.0) / focal
-        d = f + x * r + y * u
-        return np.asarray(self.position, float), d / np.linalg.norm(d)
+        """The world ray (origin (3,), unit direction (3,), float64) through pixel ``uv``."""
+        return self.core(width, height).ray(uv)
 
 
 @dataclass

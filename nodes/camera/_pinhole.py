@@ -1,20 +1,19 @@
-"""The pinhole camera model shared by sketch loading, projection, deformation and the
-timeline: the camera basis from position/target/up, world -> pixel projection (origin at
-the top left, u right, v down, pixel centres at half-integers), and the checks that
-refuse a camera looking nowhere. Pure numpy, vectorised over any leading axes.
+"""The checked construction of a pinhole ``Camera`` (``make_camera``, refusing a camera
+looking nowhere or with a bad fov/size) and functional wrappers over the one camera
+model, the methods of ``hairgraph.types.Camera``: basis, focal length, world -> pixel
+projection (origin at the top left, u right, v down, pixel centres at half-integers)
+and view rays, kept for sketch loading, matching, deformation and the timeline. Pure
+numpy, vectorised over any leading axes.
 """
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from hairgraph.types import Camera
+from hairgraph.types.animation import CameraError
 
-
-class CameraError(ValueError):
-    """A camera that cannot project (no view direction, up along the view, bad fov/size)."""
+__all__ = ["CameraError", "basis", "focal_pixels", "make_camera", "project", "view_rays"]
 
 
 def make_camera(position, target, up, fov_deg, width, height, *, where: str = "camera") -> Camera:
@@ -40,50 +39,27 @@ def make_camera(position, target, up, fov_deg, width, height, *, where: str = "c
 
 
 def basis(cam: Camera, *, where: str = "camera") -> np.ndarray:
-    """(3, 3) float64 rows: right (u), down (v), forward (view direction), world space."""
-    fwd = np.asarray(cam.target, np.float64) - np.asarray(cam.position, np.float64)
-    n = float(np.linalg.norm(fwd))
-    if not math.isfinite(n) or n < 1e-9:
-        raise CameraError(f"{where}: looks nowhere: position and target coincide ({np.asarray(cam.position).tolist()})")
-    fwd /= n
-    up = np.asarray(cam.up, np.float64)
-    nu = float(np.linalg.norm(up))
-    if nu < 1e-12:
-        raise CameraError(f"{where}: up is the zero vector")
-    right = np.cross(fwd, up / nu)
-    nr = float(np.linalg.norm(right))
-    if nr < 1e-6:
-        raise CameraError(f"{where}: up {np.asarray(cam.up).tolist()} is parallel to the view direction")
-    right /= nr
-    down = np.cross(fwd, right)
-    return np.stack([right, down, fwd])
+    """(3, 3) float64 rows: right (u), down (v), forward (view direction), world space;
+    ``Camera.basis``."""
+    return cam.basis(where=where)
 
 
 def focal_pixels(cam: Camera) -> float:
-    """Focal length in pixels from the vertical field of view."""
-    return 0.5 * cam.height / math.tan(math.radians(cam.fov_deg) / 2.0)
+    """Focal length in pixels from the vertical field of view; ``Camera.focal_pixels``."""
+    return cam.focal_pixels()
 
 
 def project(points: np.ndarray, cam: Camera, *, dtype=np.float64) -> tuple[np.ndarray, np.ndarray]:
-    """World points -> pixels.
+    """World points -> pixels; ``Camera.project``.
 
     points: (..., 3) float, world space
     returns: uv (..., 2) ``dtype`` pixels and depth (..., ) ``dtype`` along the view
         direction (<= 0: behind the camera; those uv are meaningless)
     """
-    b = basis(cam).astype(dtype)
-    rel = np.asarray(points, dtype=dtype) - np.asarray(cam.position, dtype=dtype)
-    c = rel @ b.T  # (..., 3): right, down, forward
-    z = c[..., 2]
-    f = focal_pixels(cam)
-    safe = np.where(np.abs(z) < 1e-12, 1e-12, z)
-    uv = np.empty(c.shape[:-1] + (2,), dtype=dtype)
-    uv[..., 0] = 0.5 * cam.width + f * c[..., 0] / safe
-    uv[..., 1] = 0.5 * cam.height + f * c[..., 1] / safe
-    return uv, z
+    return cam.project(points, dtype=dtype)
 
 
 def view_rays(points: np.ndarray, cam: Camera) -> np.ndarray:
-    """(..., 3) float64 unit directions from the camera centre through ``points``."""
-    r = np.asarray(points, np.float64) - np.asarray(cam.position, np.float64)
-    return r / np.maximum(np.linalg.norm(r, axis=-1, keepdims=True), 1e-300)
+    """(..., 3) float64 unit directions from the camera centre through ``points``;
+    ``Camera.view_rays``."""
+    return cam.view_rays(points)

@@ -6,6 +6,8 @@ Beziers (the tip stays a point), projected through the shot's camera, filled wit
 hair colour and stroked black. Locks are painted far to near, so overlaps read as in
 the render; with the head given, its silhouette (a path with id ``head``) is painted
 at its depth and hides the locks behind it. For 2D compositing over or under the frames.
+The projection is the project's one pinhole model, ``hairgraph.types.Camera``, over
+the page's width x height: the paths lie on the pixels render.toon draws.
 """
 
 from __future__ import annotations
@@ -13,8 +15,9 @@ from __future__ import annotations
 import numpy as np
 
 from hairgraph import In, NodeInputError, Out, Param, node
-from hairgraph.types import Animation, HeadMesh
-from hairgraph_nodes.render._toon import Z_NEAR, look_at, project
+from hairgraph.types import Animation, Camera, HeadMesh
+from hairgraph.types.animation import CameraError
+from hairgraph_nodes.render._toon import Z_NEAR
 
 from ._atomic import numbered, write_bytes
 
@@ -35,30 +38,31 @@ def _bezier(uv: np.ndarray) -> str:
     )
 
 
-def head_outline(head_world: np.ndarray, pose: np.ndarray, fov_deg: float, width: int, height: int):
+def head_outline(head_world: np.ndarray, camera: Camera):
     """(V, 3) posed head vertices -> (depth, d): the head's projected silhouette (its
     convex hull, a close fit for a head) as path data, and its centre's depth; None when
     part of it is behind the camera."""
     from scipy.spatial import ConvexHull
 
-    uv, depth = project(head_world, pose, fov_deg, width, height)
+    uv, depth = camera.project(head_world)
     if depth.min() <= Z_NEAR:
         return None
     hull = uv[ConvexHull(uv).vertices]
     d = "M" + " L".join(f"{u:.2f},{v:.2f}" for u, v in hull) + " Z"
-    return float(project(head_world.mean(axis=0), pose, fov_deg, width, height)[1]), d
+    return float(camera.project(head_world.mean(axis=0))[1]), d
 
 
-def lock_paths(boundary: np.ndarray, pose: np.ndarray, fov_deg: float, width: int, height: int, head=None):
+def lock_paths(boundary: np.ndarray, camera: Camera, head=None):
     """One frame's lock outlines as SVG path data, far to near.
 
-    boundary: (K, N, 2, 3) float world; head: (V, 3) float posed head vertices or None
+    boundary: (K, N, 2, 3) float world; camera: the page's; head: (V, 3) float posed
+        head vertices or None
     returns [(k, d)] for the locks wholly in front of the camera, k the lock index (-1:
     the head's silhouette, painted at its centre's depth), d the path's ``d`` (pixels, v down)
     """
-    uv, depth = project(boundary, pose, fov_deg, width, height)  # (K, N, 2, 2), (K, N, 2)
+    uv, depth = camera.project(boundary)  # (K, N, 2, 2), (K, N, 2)
     keys = list(depth.mean(axis=(1, 2)))
-    outline = head_outline(head, pose, fov_deg, width, height) if head is not None else None
+    outline = head_outline(head, camera) if head is not None else None
     if outline is not None:
         keys.append(outline[0])
     order = np.argsort(-np.asarray(keys), kind="stable")
@@ -140,12 +144,16 @@ class ExportSvg:
             ctx.progress(t / max(t_n, 1), name)
             d = int(animation.drawing[t])
             if d != last:
-                pose = look_at(cams.positions[d], cams.targets[d], cams.ups[d])
+                camera = cams.camera(d, width, height)
+                try:
+                    camera.basis(where=f"the camera at frame {d}")
+                except CameraError as e:
+                    raise NodeInputError(str(e)) from None
                 posed = None
                 if head is not None:
                     hp = np.asarray(animation.head_pose[d], dtype=np.float64)
                     posed = np.asarray(head.vertices, dtype=np.float64) @ hp[:3, :3].T + hp[:3, 3]
-                paths = lock_paths(b[d], pose, float(cams.fov_deg[d]), width, height, posed)
+                paths = lock_paths(b[d], camera, posed)
                 doc = svg_document(
                     paths, animation.lock_ids, width, height, _hex(fill), _hex(stroke), stroke_width, _hex(head_fill)
                 )

@@ -12,7 +12,10 @@ depth kinks (a lock folding over itself), all at ``supersample`` times the outpu
 size, and box-filters down: the anti-aliasing. Pyrender's own 4x MSAA resolve
 averages codes at object edges; those pixels always lie under an outline. No custom
 GL shader and no private pyrender API are needed, and thresholds apply per pixel,
-so bands have smooth edges and hold still from frame to frame.
+so bands have smooth edges and hold still from frame to frame. The camera is the
+project's one pinhole model, ``hairgraph.types.Camera``: the render's pose is its
+``gl_pose()`` and its intrinsics its focal length and image centre, so a rendered
+pixel is exactly where ``Camera.project`` puts the point.
 """
 
 from __future__ import annotations
@@ -22,6 +25,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from hairgraph.types import Camera
+
 MAX_OBJECTS = 255  # ids fit in one 8-bit channel: background, head, up to 252 locks, scalp
 HEAD_ID = 1
 FIRST_LOCK_ID = 2
@@ -30,40 +35,6 @@ Z_NEAR, Z_FAR = 0.01, 100.0
 
 # Tone slots of the palette: lit, shadow, deep shadow, highlight.
 LIT, SHADOW, DEEP, HIGHLIGHT = range(4)
-
-
-def look_at(position: np.ndarray, target: np.ndarray, up: np.ndarray) -> np.ndarray:
-    """(4, 4) float64 camera-to-world pose, camera looking along its -z with +y up
-    (the OpenGL / pyrender convention), from (3,) position, target and up."""
-    p, t, u = (np.asarray(a, dtype=np.float64) for a in (position, target, up))
-    z = p - t
-    nz = np.linalg.norm(z)
-    if not nz > 0:
-        raise ValueError("the camera's position and target coincide")
-    z /= nz
-    x = np.cross(u, z)
-    if np.linalg.norm(x) < 1e-9:  # up along the view direction: any perpendicular will do
-        x = np.cross([0.0, 0.0, 1.0] if abs(z[2]) < 0.9 else [1.0, 0.0, 0.0], z)
-    x /= np.linalg.norm(x)
-    pose = np.eye(4)
-    pose[:3, 0], pose[:3, 1], pose[:3, 2], pose[:3, 3] = x, np.cross(z, x), z, p
-    return pose
-
-
-def project(points: np.ndarray, pose: np.ndarray, fov_deg: float, width: int, height: int):
-    """World points to pixels (origin top left, v down, pixel centres at half-integers).
-
-    points: (..., 3) float; pose: (4, 4) camera-to-world
-    returns uv (..., 2) float64 pixels and depth (...,) float64 metres in front of the camera
-    """
-    world_to_cam = np.linalg.inv(pose)
-    pc = np.asarray(points, dtype=np.float64) @ world_to_cam[:3, :3].T + world_to_cam[:3, 3]
-    depth = -pc[..., 2]
-    f = 0.5 * height / np.tan(np.radians(fov_deg) / 2.0)
-    d = np.where(np.abs(depth) > 1e-12, depth, 1e-12)
-    u = 0.5 * width + f * pc[..., 0] / d
-    v = 0.5 * height - f * pc[..., 1] / d
-    return np.stack([u, v], axis=-1), depth
 
 
 @dataclass(frozen=True)
@@ -256,11 +227,13 @@ def shade(
     return out
 
 
-def window(points: np.ndarray, pose: np.ndarray, fov_deg: float, width: int, height: int, pad: int, align: int):
+def window(points: np.ndarray, camera: Camera, pad: int, align: int):
     """The window of the frame that ``points`` project into, padded by ``pad`` pixels,
     its corners on multiples of ``align``; the whole frame if a point is behind the
-    camera. points: (N, 3) float world; returns (row0, col0, rows, cols) ints."""
-    uv, d = project(points, pose, fov_deg, width, height)
+    camera. points: (N, 3) float world; camera: the (supersampled) frame's camera;
+    returns (row0, col0, rows, cols) ints."""
+    width, height = int(camera.width), int(camera.height)
+    uv, d = camera.project(points)
     if not len(d) or d.min() <= Z_NEAR or not np.isfinite(uv).all():
         return 0, 0, height, width
     lo = np.floor(uv.min(axis=0)).astype(np.int64) - pad
@@ -294,14 +267,13 @@ class CodeRenderer:
         positions: np.ndarray,
         colours: np.ndarray,
         faces: np.ndarray,
-        pose: np.ndarray,
-        fov_deg: float,
+        camera: Camera,
         win: tuple[int, int, int, int],
     ) -> tuple[np.ndarray, np.ndarray]:
         """Draw the window ``win`` = (row0, col0, rows, cols) of the frame.
 
         positions (N, 3) float32 world, colours (N, 4) float32 codes, faces (F, 3) int32,
-        pose (4, 4) camera-to-world, vertical fov over the whole frame
+        camera: the whole frame's camera (its width and height this renderer's)
         returns code (rows, cols, 3) uint8 and depth (rows, cols) float32 (0: nothing)
         """
         pr = self._pyrender
@@ -313,11 +285,12 @@ class CodeRenderer:
         scene.add(pr.Mesh([prim]))
         # The full frame's pinhole, its principal point shifted into the window: the
         # window's pixels are exactly the frame's pixels there.
-        f = 0.5 * self.height / np.tan(np.radians(fov_deg) / 2.0)
+        # pyrender's IntrinsicsCamera takes cy from the top (v down) like Camera.project.
+        f = camera.focal_pixels()
         cam = pr.IntrinsicsCamera(
-            fx=f, fy=f, cx=0.5 * self.width - c0, cy=0.5 * self.height - r0, znear=Z_NEAR, zfar=Z_FAR
+            fx=f, fy=f, cx=0.5 * camera.width - c0, cy=0.5 * camera.height - r0, znear=Z_NEAR, zfar=Z_FAR
         )
-        scene.add(cam, pose=pose)
+        scene.add(cam, pose=camera.gl_pose())
         self._r.viewport_width, self._r.viewport_height = cols, rows
         code, depth = self._r.render(scene, flags=pr.RenderFlags.FLAT)
         return code, depth

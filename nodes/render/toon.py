@@ -1,4 +1,9 @@
-"""The ``render.toon`` node: cel-shaded frames of the head and the locks through pyrender."""
+"""The ``render.toon`` node: cel-shaded frames of the head and the locks through pyrender.
+
+It owns the node's parameters, the scene it builds per drawing (lock and head
+vertices with their code colours) and the chunking of drawings into tasks; the
+shading is ``_toon``'s and the camera the project's one pinhole ``Camera``.
+"""
 
 from __future__ import annotations
 
@@ -6,7 +11,8 @@ import numpy as np
 
 from hairgraph import In, NodeInputError, Out, Param, node
 from hairgraph.limits import check_memory
-from hairgraph.types import Animation, HeadMesh
+from hairgraph.types import Animation, Camera, HeadMesh
+from hairgraph.types.animation import CameraError
 from hairgraph.types.render import Frames, ThicknessMeshes
 
 from ._toon import (
@@ -18,7 +24,6 @@ from ._toon import (
     code_colours,
     line_radii,
     lock_tangents,
-    look_at,
     palette,
     scalp_faces,
     shade,
@@ -175,6 +180,11 @@ class Toon:
             all_faces = lock_faces.astype(np.int32)
 
         uniq, frame_image = np.unique(drawing, return_inverse=True)
+        for d in uniq:  # refuse a camera looking nowhere here, not inside a worker
+            try:
+                cams.camera(int(d), w * s, h * s).basis(where=f"the camera at frame {int(d)}")
+            except CameraError as e:
+                raise NodeInputError(str(e)) from None
         check_memory(  # the frames, and one supersampled pass's buffers
             len(uniq) * h * w * 3 + (w * s) * (h * s) * 64,
             f"{len(uniq)} drawings of {w}x{h}",
@@ -232,7 +242,9 @@ def render_chunk(job: dict) -> np.ndarray:
     renderer = CodeRenderer(w * s, h * s)
     try:
         for i in range(n):
-            pose = look_at(job["cam_positions"][i], job["cam_targets"][i], job["cam_ups"][i])
+            fov = float(job["fov_deg"][i])
+            camera = frame_camera(job["cam_positions"][i], job["cam_targets"][i], job["cam_ups"][i], fov, w * s, h * s)
+            pose = camera.gl_pose()
             to_light = pose[:3, :3] @ light if style.light_space == "camera" else light
             verts = np.asarray(job["vertices"][i], dtype=np.float64)  # (K, V, 3)
             nrm = np.asarray(job["normals"][i], dtype=np.float64)
@@ -252,16 +264,28 @@ def render_chunk(job: dict) -> np.ndarray:
                 hnw /= np.maximum(np.linalg.norm(hnw, axis=1, keepdims=True), 1e-12)
                 codes.append(code_colours(hnw @ to_light, np.zeros(len(hv)), job["head_ids"]))
             pos = np.concatenate(positions).astype(np.float32)
-            fov = float(job["fov_deg"][i])
-            win = window(pos, pose, fov, w * s, h * s, pad=max(line_radii(style, s, h)) + 4, align=s)
+            win = window(pos, camera, pad=max(line_radii(style, s, h)) + 4, align=s)
             if win[2] == 0:
                 images[i] = job["background"]
                 continue
-            code, depth = renderer.render(pos, np.concatenate(codes), job["faces"], pose, fov, win)
+            code, depth = renderer.render(pos, np.concatenate(codes), job["faces"], camera, win)
             images[i] = shade(code, depth, win[:2], job["palette"], style, job["background"], s)
     finally:
         renderer.close()
     return images
+
+
+def frame_camera(position, target, up, fov_deg: float, width: int, height: int) -> Camera:
+    """The ``Camera`` one drawing renders through: the track's pose and vertical fov
+    over this node's (supersampled) width x height. position, target, up: (3,) float."""
+    return Camera(
+        np.asarray(position, dtype=np.float64),
+        np.asarray(target, dtype=np.float64),
+        np.asarray(up, dtype=np.float64),
+        float(fov_deg),
+        int(width),
+        int(height),
+    )
 
 
 def _ring_sides(meshes: ThicknessMeshes) -> int:
