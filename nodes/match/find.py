@@ -9,6 +9,8 @@ of a key's sketched locks, scored over all their segments. A lock the key's sket
 does not draw takes the choice of its nearest sketched lock (by root position). Where
 no candidate is under ``th``, the smallest-error one is still chosen, flagged
 (``under_threshold`` false) and warned about; every choice goes into ``report.json``.
+With ``strict`` that case is refused instead: a ``NodeInputError`` naming the key frame,
+the lock, the best error found and ``th``.
 """
 
 from __future__ import annotations
@@ -95,7 +97,7 @@ def unit_errors(codes: np.ndarray, locks: np.ndarray, sketch_angles: np.ndarray,
     return (per_unit / (L * ANGLE_QUANTA / (2.0 * np.pi))).astype(np.float32)
 
 
-@node("match.find", version=2, category="Match")
+@node("match.find", version=3, category="Match", migrations={2: lambda p: {**p, "strict": False}})
 class MatchFind:
     """Paper Eq. 1: each key frame's (unit, frame) per sketched lock, or jointly.
 
@@ -107,9 +109,13 @@ class MatchFind:
     sketches = In(Sketches, doc="the key sketches")
     th = Param(0.6, min=1e-3, max=3.1416, unit="rad", doc="every segment's angle difference must be below this")
     mode = Param("per_lock", choices=("per_lock", "joint"), doc="match each sketched lock alone, or all jointly")
+    strict = Param(
+        False,
+        doc="refuse a sketched lock that no database frame matches within th (false: use the closest, flagged)",
+    )
     matches = Out(MatchResult, doc="the chosen unit and frame per key frame and lock")
 
-    def compute(self, projection, sketches, *, th, mode, ctx):
+    def compute(self, projection, sketches, *, th, mode, strict=False, ctx):
         if not np.array_equal(projection.key_frames, sketches.frames):
             raise NodeInputError("projection: made from other sketches (key frames differ); wire the same sketch.load")
         if tuple(projection.lock_ids) != tuple(sketches.lock_ids):
@@ -119,6 +125,16 @@ class MatchFind:
                 f"sketches: {sketches.n_links} segments per lock, the database {projection.codes.shape[2]}"
             )
         res = match_all(projection, sketches, th, mode, progress=lambda f: ctx.progress(f, "Eq. 1"))
+        if strict:
+            rejected = np.argwhere(res.sketched & ~res.under_threshold)  # (n, 2) key index, lock, row-major
+            if len(rejected):
+                m, k = rejected[0].tolist()
+                more = f" (and {len(rejected) - 1} more key frame/lock pairs)" if len(rejected) > 1 else ""
+                raise NodeInputError(
+                    f"key frame {int(res.key_frames[m])}, lock {res.lock_ids[k]}: no database frame has every "
+                    f"segment within th={th:g} rad; the best error found is {float(res.error[m, k]):.4f} rad "
+                    f"(strict){more}"
+                )
         for m, kf in enumerate(res.key_frames.tolist()):
             bad = [res.lock_ids[k] for k in np.flatnonzero(res.sketched[m] & ~res.under_threshold[m])]
             if bad:

@@ -161,3 +161,26 @@ def test_unit_errors_give_every_units_best_error_and_agree_with_the_choice(setup
             assert int(np.argmin(mr.unit_errors[m, :, k])) == mr.sequence[m, k]
         unsketched = [k for k in range(6) if k not in sketch.lock_index]
         assert np.all(np.isnan(mr.unit_errors[m][:, unsketched]))
+
+
+def test_strict_refuses_a_lock_no_candidate_matches_within_th(setup):
+    from hairgraph import NodeInputError
+
+    db, sk, proj, _ = setup
+    lax = MatchFind().compute(proj, sk, th=0.01, mode="per_lock", strict=False, ctx=EvalContext("find"))["matches"]
+    assert not lax.under_threshold.any()  # not strict: the best is kept, flagged
+    first = int(sk.sketches[0].lock_index[0])
+    with pytest.raises(NodeInputError) as e:
+        MatchFind().compute(proj, sk, th=0.01, mode="per_lock", strict=True, ctx=EvalContext("find"))
+    msg = str(e.value)
+    assert "\n" not in msg
+    assert f"key frame 10, lock {db.lock_ids[first]}:" in msg and "th=0.01" in msg
+    assert f"{lax.error[0, first]:.4f} rad" in msg
+
+
+def test_strict_passes_when_every_lock_is_under_threshold(setup):
+    db, sk, proj, truth = setup
+    ctx = EvalContext("find")
+    mr = MatchFind().compute(proj, sk, th=0.6, mode="joint", strict=True, ctx=ctx)["matches"]
+    assert mr.under_threshold[mr.sketched].all() and not ctx.warnings
+    assert (mr.sequence[0, 1], mr.frame[0, 1]) == truth[0]
