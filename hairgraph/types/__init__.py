@@ -8,7 +8,7 @@ finished shot, ``render`` the thickness meshes and rendered frames.
 """
 
 from .animation import Animation, Camera, CameraTrack
-from .hair import HairModel, HeadMesh
+from .hair import Colliders, HairModel, HeadMesh
 from .motion import ImpulseDesigns, MotionDB
 from .render import Frames, ThicknessMeshes
 from .sketch import DeformedUnits, KeyCameras, MatchResult, Projection, Sketch, Sketches
@@ -17,6 +17,7 @@ __all__ = [
     "Animation",
     "Camera",
     "CameraTrack",
+    "Colliders",
     "DeformedUnits",
     "Frames",
     "HairModel",

@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..data import wire
+from .hair import Colliders
 
 WIND, HEAD_MOVE, FORCE = 0, 1, 2
 KIND_NAMES = ("wind", "head_move", "force")
@@ -84,6 +85,10 @@ class MotionDB:
     fps: frames per second of the database (24)
     precision: "float32" or "float64", the precision the simulation ran in
     designs: the ImpulseDesigns the units were simulated from
+    colliders: Colliders or None, the solids the units were simulated against (head
+        space; None: the simulation had no contact)
+    clearance: (K, L+1) float64 or None, metres each centerline point was kept outside
+        the colliders (from the HairModel)
     """
 
     points: np.ndarray
@@ -96,6 +101,8 @@ class MotionDB:
     fps: float
     precision: str
     designs: ImpulseDesigns
+    colliders: Colliders | None = None
+    clearance: np.ndarray | None = None
 
     @property
     def n_units(self) -> int:

@@ -6,24 +6,34 @@ centripetal Catmull-Rom spline cut into L rigid links of exactly equal length, t
 root projected onto the head; the two boundary lines are sampled at the same
 normalised arc-length positions and stored as offsets in their link's frame; each
 link gets a parallel-transported frame (no flips), a mass, an inertia and a joint
-spring from the parameters.
+spring from the parameters. The model also carries the solids its locks stay outside
+of (the head's signed distance grid and the user's sphere and capsule colliders, see
+``nodes/common/colliders``) and each point's clearance, so the simulation, the deform
+and the transition all keep hair out of the same head.
 """
 
 from __future__ import annotations
+
+import math
+from pathlib import Path
 
 import numpy as np
 from scipy.spatial.transform import Rotation
 
 from hairgraph import In, NodeInputError, Out, Param, node
-from hairgraph.types import HairModel, HeadMesh
+from hairgraph.types import Colliders, HairModel, HeadMesh
 
+from ..common.colliders import DEFAULT_CELL, build_colliders, clearance
 from ..mesh._surface import closest_points, smooth_normals_at
 from ._catmull_rom import arc_length_table, catmull_rom_dense, sample_at_fraction
-from ._layout import BUILTIN_LAYOUTS, LAYOUTS, LockSpec, parse_layout
+from ._layout import BUILTIN_LAYOUTS, LAYOUTS, LockSpec, head_note, locks_from_curves, parse_layout
+from ._layout_obj import read_obj_curves
+from ._layout_usd import USD_EXTENSIONS, read_usd_curves
+from ._retarget import retarget
 
 
-def _read_layout(path: str, ctx) -> tuple[str, str]:
-    """(text, label) of the layout named by ``path``."""
+def _read_layout(path: str, ctx) -> tuple[bytes, str, Path]:
+    """(content, label, file) of the layout named by ``path``."""
     if path.startswith("builtin:"):
         if path not in BUILTIN_LAYOUTS:
             raise NodeInputError(f"{path}: no such built-in layout, expected one of {', '.join(BUILTIN_LAYOUTS)}")
@@ -31,13 +41,37 @@ def _read_layout(path: str, ctx) -> tuple[str, str]:
     else:
         file, label = ctx.resolve_input(path), path
     try:
-        data = file.read_bytes()
+        return file.read_bytes(), label, file
     except OSError as e:
         raise NodeInputError(f"{label}: cannot read the layout ({e.strerror or e})") from None
+
+
+def load_layout(path: str, ctx, vertices: np.ndarray, faces: np.ndarray) -> tuple[list[LockSpec], str, str | None]:
+    """The locks of the layout named by ``path``, its label and its ``head`` note.
+
+    ``.usd`` / ``.usda`` / ``.usdc``: USD BasisCurves (``_layout_usd``); ``.obj``: OBJ
+    polylines (``_layout_obj``); anything else: hglayout JSON (``_layout``). Imported
+    curves get their boundary lines on this head (vertices (V, 3) float64, faces (T, 3)
+    int64), see ``locks_from_curves``.
+    """
+    data, label, file = _read_layout(path, ctx)
+    ext = file.suffix.lower()
+    if ext in USD_EXTENSIONS:
+        return locks_from_curves(read_usd_curves(file, label), vertices, faces, label), label, None
     try:
-        return data.decode("utf-8"), label
+        text = data.decode("utf-8")
     except UnicodeDecodeError:
         raise NodeInputError(f"{label}: not a UTF-8 text file") from None
+    if ext == ".obj":
+        return locks_from_curves(read_obj_curves(text, label), vertices, faces, label), label, None
+    return parse_layout(text, label), label, head_note(text)
+
+
+def _placement_error(label: str, head: str, bad: list[tuple[str, str]], advice: str) -> NodeInputError:
+    """One error listing every lock that cannot be placed: (lock id, what is wrong)."""
+    what = "; ".join(f"lock {lid!r}: {why}" for lid, why in bad)
+    n = f"{len(bad)} locks cannot" if len(bad) > 1 else "a lock cannot"
+    return NodeInputError(f"{label}: {n} be placed on {head!r}: {what}; {advice}")
 
 
 def equal_chord_walk(dense: np.ndarray, n_valid: np.ndarray, links: int) -> tuple[np.ndarray, np.ndarray]:
@@ -178,7 +212,7 @@ def link_frames(points: np.ndarray, normals: np.ndarray, hint: np.ndarray) -> np
     return frames
 
 
-@node("hair.build_strands", version=1, category="Hair")
+@node("hair.build_strands", version=3, category="Hair")
 class BuildStrands:
     """Build the sparse hair model: locks of L equal rigid links from a lock layout.
 
@@ -191,7 +225,10 @@ class BuildStrands:
 
     head = In(HeadMesh, doc="the head the roots are projected onto")
     layout = Param(
-        "builtin:default", kind="path", doc="lock layout JSON (hglayout), or builtin:default / builtin:second"
+        "builtin:default",
+        kind="path",
+        doc="lock layout: hglayout JSON, USD BasisCurves (.usd/.usda/.usdc), OBJ polylines, "
+        "or builtin:default / builtin:second",
     )
     links = Param(16, min=2, max=64, doc="rigid links per lock (L)")
     density = Param(0.02, min=1e-5, max=10.0, unit="kg/m", scale="log", doc="linear density of a lock")
@@ -203,6 +240,19 @@ class BuildStrands:
     boundary_damping = Param(10.0, min=0.0, max=1e4, unit="1/s", doc="boundary spring damping, per unit mass")
     thickness_scale = Param(1.0, min=0.0, max=10.0, doc="multiplies every lock's thickness")
     root_tolerance = Param(0.02, min=0.0, max=0.5, unit="m", doc="how far a layout root may lie from the head surface")
+    fit_to_head = Param(
+        False, doc="retarget a layout made for another head: scale it to this head, roots onto the surface"
+    )
+    collide_head = Param(True, doc="the locks stay outside the head mesh (a signed distance grid of it)")
+    collider_cell = Param(
+        DEFAULT_CELL, min=0.001, max=0.05, unit="m", scale="log", doc="grid spacing of the head collider"
+    )
+    colliders = Param(
+        [],
+        kind="list",
+        doc='extra solids, head space: {"kind": "sphere", "center": [x,y,z], "radius": r} or '
+        '{"kind": "capsule", "a": [..], "b": [..], "radius": r}',
+    )
     model = Out(HairModel, doc="the hair model, head space")
 
     def fingerprint(self, params: dict, ctx) -> dict:
@@ -227,28 +277,55 @@ class BuildStrands:
         boundary_damping: float,
         thickness_scale: float,
         root_tolerance: float,
+        collide_head: bool = True,
+        collider_cell: float = DEFAULT_CELL,
+        colliders: list | None = None,
+        fit_to_head: bool = False,
         ctx=None,
     ) -> dict:
         if ctx is None:
             from hairgraph import EvalContext
 
             ctx = EvalContext("hair.build_strands")
-        text, label = _read_layout(layout, ctx)
-        specs: list[LockSpec] = parse_layout(text, label)
         n_links = int(links)
-        k_n = len(specs)
-
         verts = np.asarray(head.vertices, dtype=np.float64)
         faces = np.asarray(head.faces, dtype=np.int64)
         if len(verts) == 0 or len(faces) == 0:
             raise NodeInputError(f"head {head.name!r}: the mesh is empty")
+        specs, label, note = load_layout(layout, ctx, verts, faces)
+        k_n = len(specs)
+
+        ctx.progress(0.1, "head collider")
+        # The head's grid is built when the locks collide with it, or to push a
+        # retargeted layout out of it (then dropped again if collide_head is off).
+        solids = build_colliders(
+            verts, faces, colliders or [], head=bool(collide_head or fit_to_head), cell=float(collider_cell)
+        )
+        if fit_to_head:
+            head_only = Colliders(solids.sdf, solids.sdf_origin, solids.sdf_cell, np.zeros((0, 7)), ())
+            specs, inside, _ = retarget(specs, verts, faces, head_only, note)
+            if not collide_head:
+                solids = Colliders(np.zeros((0, 0, 0), np.float32), np.zeros(3), 1.0, solids.capsules, solids.names)
+            if inside:
+                raise _placement_error(
+                    label,
+                    head.name,
+                    [(lid, f"{d * 1000:.1f} mm inside the head after fit_to_head") for lid, d in inside],
+                    "move those locks' control points out of the head (or style the layout on a head "
+                    "closer to this one)",
+                )
         roots_in = np.stack([s.root for s in specs])
         roots, dist, face, bary = closest_points(verts, faces, roots_in)
-        worst = int(np.argmax(dist))
-        if dist[worst] > root_tolerance:
-            raise NodeInputError(
-                f"{label}: lock {specs[worst].id!r}: 'root' is {dist[worst] * 1000:.1f} mm from the head surface "
-                f"of {head.name!r} (at most {root_tolerance * 1000:.1f} mm allowed: root_tolerance)"
+        far = np.flatnonzero(dist > root_tolerance)
+        if not fit_to_head and len(far):
+            far = far[np.argsort(-dist[far])]
+            need = math.ceil(float(dist[far[0]]) * 1000 + 0.05)
+            raise _placement_error(
+                label,
+                head.name,
+                [(specs[i].id, f"'root' is {dist[i] * 1000:.1f} mm from the head surface") for i in far],
+                f"at most {root_tolerance * 1000:.1f} mm is allowed: set fit_to_head, "
+                f"or root_tolerance >= {need} mm",
             )
         normals = smooth_normals_at(verts, faces, face, bary)
 
@@ -256,10 +333,16 @@ class BuildStrands:
         # padded to one length so the walk runs over every lock at once.
         per_lock = max(64 * n_links, 512)
         dense_c, n_valid = [], []
+        on_root = [s.id for s, r in zip(specs, roots) if np.linalg.norm(s.centerline[1] - r) < 1e-6]
+        if on_root:
+            raise _placement_error(
+                label,
+                head.name,
+                [(lid, "the second centerline point is on the root") for lid in on_root],
+                "move the second 'centerline' point off the root",
+            )
         for s, r in zip(specs, roots):
             ctrl = np.concatenate([r[None], s.centerline[1:]], axis=0)
-            if np.linalg.norm(ctrl[1] - ctrl[0]) < 1e-6:
-                raise NodeInputError(f"{label}: lock {s.id!r}: the second centerline point is on the root")
             per_seg = -(-per_lock // (len(ctrl) - 1))
             dense_c.append(catmull_rom_dense(ctrl, per_seg))
             n_valid.append(len(dense_c[-1]))
@@ -306,6 +389,7 @@ class BuildStrands:
 
         if not (np.isfinite(points).all() and np.isfinite(quats).all() and np.isfinite(offsets).all()):
             raise NodeInputError(f"{label}: the layout gives a degenerate lock (non-finite geometry)")
+        clear = clearance(solids, points, thickness)
         ctx.progress(1.0)
         return {
             "model": HairModel(
@@ -323,5 +407,7 @@ class BuildStrands:
                 boundary_damping=float(boundary_damping),
                 root_normals=normals,
                 thickness=thickness,
+                colliders=solids,
+                clearance=clear,
             )
         }

@@ -11,6 +11,10 @@ queued before the progress callback runs for the previous one, so the device nev
 on the host, and cancelling takes effect at the next frame. The rest of the per-frame output
 (head poses, the boundary springs) is assembled by ``_chain_model.assemble_result``, the same
 code as the numpy reference, so both backends differ only in the integration itself.
+A batch with colliders builds the kernel with its contact switches (``-DCONTACT=1``, the grid's
+size, the number of capsules) and gets each link's clearance in its parameters, the grid as a
+REAL buffer and the capsules, grid metadata and contact constants as a small one (``pack_colliders``);
+a batch without builds exactly the kernel it had before contact existed.
 pyopencl is imported softly: ``opencl_available()`` says whether there is a device.
 """
 
@@ -110,12 +114,14 @@ def _program(
     midpoint: bool = False,
     boundary: bool = False,
     spring: bool = False,
+    contact: tuple | None = None,
 ):
+    """contact: None, or (grid shape (NX, NY, NZ) or None, number of capsules)."""
     import pyopencl as cl
 
     global last_build_seconds
     out64 = _has_fp64(device)
-    key = (device.int_ptr, real, lanes, n_links, forcing, head, midpoint, boundary, spring, out64)
+    key = (device.int_ptr, real, lanes, n_links, forcing, head, midpoint, boundary, spring, out64, contact)
     if key in _PROGRAMS:
         last_build_seconds = 0.0
         return _PROGRAMS[key]
@@ -129,6 +135,11 @@ def _program(
         f"-DBOUNDARY={int(boundary)}",
         f"-DBSPRING={int(boundary and spring)}",
     ]
+    if contact is not None:
+        shape, ncaps = contact
+        opts += ["-DCONTACT=1", f"-DCONTACT_SDF={int(shape is not None)}", f"-DNCAPS={int(ncaps)}"]
+        if shape is not None:
+            opts += [f"-DSDF_NX={shape[0]}", f"-DSDF_NY={shape[1]}", f"-DSDF_NZ={shape[2]}"]
     if real == "double":
         opts.append("-DUSE_FP64")
     else:
@@ -145,14 +156,16 @@ def _program(
 
 
 def pack_params(model: ChainBatch, drive: ChainDrive, lanes: int, dtype) -> np.ndarray:
-    """Model and drive in the kernel's layout. -> (G, NL*12+26, lanes) array of dtype, G = ceil(B/lanes).
+    """Model and drive in the kernel's layout. -> (G, NL*NPL+26, lanes) array of dtype, G = ceil(B/lanes),
+    NPL = 12, or 13 with contact (the clearance of each link's distal point).
 
     Written field by field straight into the lane layout (no (B, N) float64 intermediate);
     the padding lanes of the last group repeat the last chain.
     """
     B, L = model.n_chains, model.n_links
     G = -(-B // lanes)
-    out = np.empty((G, L * _NPL + _NPC, lanes), dtype=dtype)
+    npl = _NPL + int(model.has_contact)
+    out = np.empty((G, L * npl + _NPC, lanes), dtype=dtype)
     idx = None if G * lanes == B else np.minimum(np.arange(G * lanes), B - 1)
 
     def lanes_of(a):  # (B, ...) -> (G, lanes, ...)
@@ -160,7 +173,7 @@ def pack_params(model: ChainBatch, drive: ChainDrive, lanes: int, dtype) -> np.n
         return (a if idx is None else a[idx]).reshape((G, lanes) + a.shape[1:])
 
     def link(f, a):  # a: (B, L) -> params f + NPL * i
-        out[:, f : L * _NPL : _NPL, :] = lanes_of(a).transpose(0, 2, 1)
+        out[:, f : L * npl : npl, :] = lanes_of(a).transpose(0, 2, 1)
 
     half2 = (0.5 * model.link_lengths) ** 2
     link(0, model.link_lengths)
@@ -174,7 +187,9 @@ def pack_params(model: ChainBatch, drive: ChainDrive, lanes: int, dtype) -> np.n
     for k in range(4):
         link(7 + k, rc[..., k])
     link(11, drive.link_weights)
-    c0 = L * _NPL
+    if model.has_contact:
+        link(12, model.clearance[:, 1:])  # link i carries point i+1
+    c0 = L * npl
 
     def chain(f, a):  # a: (B,) or (B, n) -> params c0 + f ...
         a = lanes_of(a)
@@ -198,6 +213,29 @@ def pack_params(model: ChainBatch, drive: ChainDrive, lanes: int, dtype) -> np.n
     chain(24, drive.head_start)
     chain(25, np.where(drive.head_duration > 0, drive.head_duration, 1.0))
     return out
+
+
+def pack_colliders(model: ChainBatch, dtype) -> tuple[np.ndarray, np.ndarray]:
+    """The contact constants and solids for the kernel.
+
+    -> col (8 + 8 C,) of dtype: grid origin (3), 1 / cell, cell, kc, cc, 0, then per capsule
+    a (3), b - a (3), 1 / |b - a|^2 (0 for a sphere), radius; and sdf (NX*NY*NZ,) of dtype,
+    the grid in C order (a single 0 without a grid).
+    """
+    c = model.colliders
+    caps = np.asarray(c.capsules, dtype=np.float64).reshape(-1, 7)
+    col = np.zeros(8 + 8 * len(caps))
+    if c.has_sdf:
+        col[0:3] = c.sdf_origin
+        col[3] = 1.0 / c.sdf_cell
+        col[4] = c.sdf_cell
+    col[5], col[6] = model.contact_stiffness, model.contact_damping
+    for k, cap in enumerate(caps):
+        a, ab = cap[:3], cap[3:6] - cap[:3]
+        den = float(ab @ ab)
+        col[8 + 8 * k : 16 + 8 * k] = [*a, *ab, 1.0 / den if den > 0.0 else 0.0, cap[6]]
+    sdf = np.ascontiguousarray(c.sdf, dtype=dtype).reshape(-1) if c.has_sdf else np.zeros(1, dtype)
+    return col.astype(dtype), sdf
 
 
 def _to_lanes(flat: np.ndarray, lanes: int, dtype) -> np.ndarray:
@@ -257,8 +295,12 @@ def simulate_opencl(
     head = bool(np.any(drive.head_rotation != 0) or np.any(drive.head_translation != 0))
     boundary = model.boundary_offsets is not None
     spring = boundary and model.boundary_stiffness > 0.0
+    contact = None
+    if model.has_contact:
+        cm = model.colliders
+        contact = (tuple(int(n) for n in cm.sdf.shape) if cm.has_sdf else None, cm.n_capsules)
     ctx, queue = _context(device)
-    prog = _program(ctx, device, real, lanes, L, forcing, head, scheme == "midpoint", boundary, spring)
+    prog = _program(ctx, device, real, lanes, L, forcing, head, scheme == "midpoint", boundary, spring, contact)
     kernel = cl.Kernel(prog, "chain_steps")
 
     params = pack_params(model, drive, lanes, dtype)
@@ -289,6 +331,12 @@ def simulate_opencl(
         d_bsp = cl.Buffer(ctx, mf.READ_WRITE | mf.COPY_HOST_PTR, hostbuf=_to_lanes(sp0, lanes, dtype))
     else:
         d_bsp = cl.Buffer(ctx, mf.READ_WRITE, 64)
+    if contact is not None:
+        col, sdf = pack_colliders(model, dtype)
+        d_col = cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=col)
+        d_sdf = cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=sdf)
+    else:
+        d_col = d_sdf = cl.Buffer(ctx, mf.READ_ONLY, 64)
     bufs = {k: cl.Buffer(ctx, mf.WRITE_ONLY | mf.USE_HOST_PTR, hostbuf=v) for k, v in host.items()}
     d_bnd = bufs.get("bnd", cl.Buffer(ctx, mf.WRITE_ONLY, 64))
     g = model.gravity.astype(dtype)
@@ -332,6 +380,8 @@ def simulate_opencl(
             dtype(P[0, 1]),
             dtype(P[1, 0]),
             dtype(P[1, 1]),
+            d_col,
+            d_sdf,
         )
 
     try:

@@ -11,6 +11,11 @@ Implicit damping, exactly as MuJoCo's Euler integrator: ``(M + dt C) vdot = f(q,
 where f holds gravity, springs, external and velocity-product forces, i.e. the damping force
 is evaluated at the new velocity ``v + dt vdot``. For ball joints C = c I per joint, so the
 ``dt c I`` term is added to each joint's 3x3 ``D_i = S^T I^A_i S`` inside the ABA.
+
+Head collision (a model with colliders): each link's distal point gets the penalty force of
+``_chain_model.contact_link_forces`` in pass 1, like the external forces but applied at
+r = (0, -l, 0); the points are placed in head space by the joint rotations alone (the root
+frame is the head's), so the colliders ride with the head. Without colliders none of it runs.
 """
 
 from __future__ import annotations
@@ -24,6 +29,7 @@ from ._chain_model import (
     assemble_result,
     check_run,
     check_state,
+    contact_link_forces,
     drive_scalars,
     head_base_state,
     qconj,
@@ -91,6 +97,12 @@ def forward_dynamics(
     eye = np.eye(3)
 
     vb = omega if bias_omega is None else bias_omega
+    contact = model.has_contact
+    if contact:  # head-space kinematics of the distal points
+        Rh = np.broadcast_to(eye, (B, 3, 3))
+        xh = model.root_positions
+        moving = bool(np.any(drive.head_rotation) or np.any(drive.head_translation))
+        w0, u0 = base["w"], base["u"]
     # pass 1: velocities, bias terms, rigid inertias (root to tip)
     cw = np.empty((B, L, 3))
     cu = np.empty((B, L, 3))
@@ -125,6 +137,16 @@ def forward_dynamics(
         f = _mtv(Rw, F)
         pw[:, i] = np.cross(w, hw) + np.cross(u, hu) - np.cross(c, f)
         pu[:, i] = np.cross(w, hu) - f
+        if contact:
+            Rh = Rh @ Rq[:, i]
+            xh = xh - Rh[:, :, 1] * ll[:, i, None]  # point i+1
+            rd = np.zeros((B, 3))
+            rd[:, 1] = -ll[:, i]
+            v_link = u + np.cross(w, rd)
+            v_head = u0 + np.cross(w0, xh - model.root_positions) if moving else None
+            fc = contact_link_forces(model, i, xh, Rh, v_link, v_head)
+            pw[:, i] -= np.cross(rd, fc)
+            pu[:, i] -= fc
         IA_A[:, i], IA_B[:, i], IA_C[:, i] = A, Bm, m[:, i, None, None] * eye
 
     # pass 2: articulated inertias (tip to root)

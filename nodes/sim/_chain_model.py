@@ -14,6 +14,11 @@ along its local -y axis. Joint ``i`` joins link ``i-1`` (or the root frame, fixe
 with the head's axes) to link ``i``; ``q[:, i]`` is the rotation of link ``i``'s frame
 relative to its parent's frame (child coordinates to parent coordinates) and ``omega[:, i]``
 the relative angular velocity expressed in the child frame.
+
+Head collision (``ChainBatch.colliders``) is a penalty contact at each link's distal point,
+evaluated in head space (the root frame is fixed to the head, so the colliders move with it):
+``contact_link_forces`` is the one definition both backends follow (the kernel re-implements it
+term by term), and ``check_stability`` also bounds the contact spring and damper.
 """
 
 from __future__ import annotations
@@ -21,6 +26,8 @@ from __future__ import annotations
 from dataclasses import dataclass, fields
 
 import numpy as np
+
+from hairgraph.types import Colliders
 
 # ---------------------------------------------------------------------------------------
 # quaternion helpers, scalar-last (x, y, z, w), vectorised over leading axes
@@ -91,6 +98,36 @@ def qnormalize(q: np.ndarray) -> np.ndarray:
 # ---------------------------------------------------------------------------------------
 
 
+# Contact defaults (per unit link mass), tuned at dt = 1/1200 s on HC16 chains and the
+# build_strands locks: a lock resting on a solid sinks g / kc = 0.25 mm under its own weight,
+# and cc damps the normal mode of a link's distal point (effective mass down to m / 4) well
+# past critical, so a falling lock lands without bouncing; see check_stability's bound.
+CONTACT_STIFFNESS = 4e4  # 1/s^2
+CONTACT_DAMPING = 150.0  # 1/s
+
+
+def _check_colliders(c, owner: str) -> None:
+    """Refuse a Colliders the contact code cannot evaluate (ValueError naming the field)."""
+    if not isinstance(c, Colliders):
+        raise ValueError(f"{owner}.colliders: expected a Colliders or None, got {type(c).__name__}")
+    sdf = np.asarray(c.sdf)
+    if c.has_sdf:
+        if sdf.ndim != 3 or min(sdf.shape) < 2:
+            raise ValueError(f"{owner}.colliders.sdf: expected a grid of at least 2 nodes per axis, got {sdf.shape}")
+        if not np.all(np.isfinite(sdf)):
+            raise ValueError(f"{owner}.colliders.sdf: non-finite values")
+        o = np.asarray(c.sdf_origin, dtype=np.float64)
+        if o.shape != (3,) or not np.all(np.isfinite(o)):
+            raise ValueError(f"{owner}.colliders.sdf_origin: expected 3 finite numbers")
+        if not (np.isfinite(c.sdf_cell) and c.sdf_cell > 0):
+            raise ValueError(f"{owner}.colliders.sdf_cell: expected a positive cell size, got {c.sdf_cell!r}")
+    caps = np.asarray(c.capsules, dtype=np.float64)
+    if caps.ndim != 2 or caps.shape[1] != 7 or not np.all(np.isfinite(caps)):
+        raise ValueError(f"{owner}.colliders.capsules: expected a finite (C, 7) array, got shape {caps.shape}")
+    if np.any(caps[:, 6] <= 0):
+        raise ValueError(f"{owner}.colliders.capsules: radii must be > 0")
+
+
 def _arr(name: str, a, shape: tuple, owner: str) -> np.ndarray:
     """float64 C-contiguous copy of a, checked for shape (None: any) and finiteness."""
     try:
@@ -127,6 +164,15 @@ class ChainBatch:
     boundary_stiffness: float, 1/s^2 per unit mass; 0 ties the boundary points rigidly to
         their targets
     boundary_damping: float, 1/s per unit mass, on the velocity relative to the target
+    colliders: Colliders or None, the solids (head grid, capsules) the links' distal points
+        stay outside, head space; None (or a Colliders with no part): no contact at all, the
+        exact code path and bits of a batch without collision
+    clearance: (B, L+1) float64 or None, m, how far outside the colliders each point must stay
+        (point j = 0 is the root and never collides); None with colliders: zeros
+    contact_stiffness: float, 1/s^2 per unit link mass (kc), > 0
+    contact_damping: float, 1/s per unit link mass (cc), >= 0, on the normal velocity
+        relative to the head; the force on point i+1 is
+        ``m_i max(0, kc (clearance - d) - cc v_n) n`` per collider part it is inside
     """
 
     link_lengths: np.ndarray
@@ -140,6 +186,10 @@ class ChainBatch:
     boundary_offsets: np.ndarray | None = None
     boundary_stiffness: float = 0.0
     boundary_damping: float = 0.0
+    colliders: Colliders | None = None
+    clearance: np.ndarray | None = None
+    contact_stiffness: float = CONTACT_STIFFNESS
+    contact_damping: float = CONTACT_DAMPING
 
     def __post_init__(self):
         own = "ChainBatch"
@@ -174,8 +224,27 @@ class ChainBatch:
             if not (np.isscalar(v) and np.isfinite(v) and v >= 0.0):
                 raise ValueError(f"{own}.{name}: expected a finite float >= 0, got {v!r}")
             vals[name] = float(v)
+        for name in ("contact_stiffness", "contact_damping"):
+            v = getattr(self, name)
+            if not (np.isscalar(v) and np.isfinite(v) and v >= 0.0):
+                raise ValueError(f"{own}.{name}: expected a finite float >= 0, got {v!r}")
+            vals[name] = float(v)
+        if self.colliders is not None:
+            _check_colliders(self.colliders, own)
+            if vals["contact_stiffness"] <= 0.0:
+                raise ValueError(f"{own}.contact_stiffness: must be > 0 with colliders")
+            clear = np.zeros((B, L + 1)) if self.clearance is None else self.clearance
+            vals["clearance"] = _arr("clearance", clear, (B, L + 1), own)
+        elif self.clearance is not None:
+            vals["clearance"] = _arr("clearance", self.clearance, (B, L + 1), own)
         for k, v in vals.items():
             object.__setattr__(self, k, v)
+
+    @property
+    def has_contact(self) -> bool:
+        """Whether any collider part acts (a grid or at least one capsule)."""
+        c = self.colliders
+        return c is not None and (c.has_sdf or c.n_capsules > 0)
 
     @property
     def n_chains(self) -> int:
@@ -489,6 +558,8 @@ def check_stability(model: ChainBatch, dt: float) -> None:
        nonlinear velocity-product coupling of a fast twist with the bending (integrated
        explicitly) diverges although the linear bound holds.
 
+    3. with colliders, the contact penalty's bound (``check_contact_stability``).
+
     dt: float, s. Raises ValueError with the chain, link, axis and the numbers.
     """
     if not (np.isfinite(dt) and dt > 0):
@@ -526,6 +597,79 @@ def check_stability(model: ChainBatch, dt: float) -> None:
     bk = model.boundary_stiffness
     if model.boundary_offsets is not None and bk < 0:
         raise ValueError("boundary_stiffness must be >= 0")
+    check_contact_stability(model, dt)
+
+
+def contact_link_forces(
+    model: ChainBatch,
+    i: int,
+    x: np.ndarray,
+    Rh: np.ndarray,
+    v_link: np.ndarray,
+    v_head: np.ndarray | None,
+) -> np.ndarray:
+    """The contact force on link i's distal point (point i+1), in link i's coordinates.
+
+    x: (B, 3) float64, the point in head space (root + forward kinematics of the joints);
+    Rh: (B, 3, 3) float64, link i's axes in head axes (the joint rotations alone);
+    v_link: (B, 3) float64, the point's (inertial) velocity in link coordinates;
+    v_head: (B, 3) float64 or None, the velocity of the head-fixed point at x, head axes
+    (None: a still head). Returns f_l: (B, 3) float64, N, the sum over collider parts (the
+    grid, then each capsule) of ``m_i max(0, kc delta - cc v_n) Rh^T n`` where the penetration
+    ``delta = clearance[:, i+1] - d`` is > 0, with v_n the normal velocity relative to the head.
+    The OpenCL kernel evaluates the same terms in the same order.
+    """
+    col = model.colliders
+    parts = ([col.sdf_distance(x)] if col.has_sdf else []) + [col.capsule_distance(x, c) for c in range(col.n_capsules)]
+    clear = model.clearance[:, i + 1]
+    m = model.masses[:, i]
+    kc, cc = model.contact_stiffness, model.contact_damping
+    f = np.zeros_like(x)
+    for d, n in parts:
+        delta = clear - d
+        n_l = np.einsum("bji,bj->bi", Rh, n)  # Rh^T n
+        vn = np.einsum("bi,bi->b", v_link, n_l)
+        if v_head is not None:
+            vn = vn - np.einsum("bi,bi->b", v_head, n)
+        mag = np.where(delta > 0.0, m * np.maximum(0.0, kc * delta - cc * vn), 0.0)
+        f = f + mag[:, None] * n_l
+    return f
+
+
+# The contact's fastest mode: a link's distal point pressed into a solid, with the link free
+# to turn about its centre of mass (a lower bound on the point's effective mass: its joints
+# only add mass), 1/m_eff = 1/m + (l/2)^2 / I. The spring kc m and damper cc m then act on
+# m_eff; symplectic Euler with the damping explicit is stable for dt^2 w^2 + 2 dt g < 4
+# (w^2 = kc m / m_eff, g = cc m / m_eff); we ask for half of that, the joint check's margin.
+CONTACT_MARGIN = 0.5
+
+
+def check_contact_stability(model: ChainBatch, dt: float) -> None:
+    """Refuse a contact stiffness/damping that the explicit penalty cannot integrate at dt.
+
+    The bound (see CONTACT_MARGIN): ``dt^2 kc r + 2 dt cc r <= 0.5 * 4`` with
+    ``r = m / m_eff = 1 + m (l/2)^2 / min(Ixx, Izz)`` per link (4 for a uniform rod).
+    Raises ValueError with the numbers and what to change.
+    """
+    if not model.has_contact:
+        return
+    kc, cc = model.contact_stiffness, model.contact_damping
+    ratio = 1.0 + model.masses * (0.5 * model.link_lengths) ** 2 / np.minimum(
+        model.inertias[..., 0], model.inertias[..., 2]
+    )
+    r = float(ratio.max())
+    lhs = dt * dt * kc * r + 2.0 * dt * cc * r
+    limit = CONTACT_MARGIN * 4.0
+    if lhs > limit:
+        b, i = (int(x) for x in np.unravel_index(np.argmax(ratio), ratio.shape))
+        kc_max = (limit - 2.0 * dt * cc * r) / (dt * dt * r)
+        cc_max = limit / (2.0 * dt * r)
+        hint = f"contact_stiffness <= {kc_max:.3g}" if kc_max > 0 else f"contact_damping < {cc_max:.3g}"
+        raise ValueError(
+            f"unstable contact: contact_stiffness {kc:.4g} 1/s^2 and contact_damping {cc:.4g} 1/s at dt = "
+            f"{dt:.4g} s give dt^2 kc r + 2 dt cc r = {lhs:.3g} > {limit:.3g} (chain {b}, link {i}: the distal "
+            f"point's mass ratio r = {r:.3g}); use {hint}, or a smaller dt"
+        )
 
 
 def check_state(model: ChainBatch, q0, omega0) -> tuple[np.ndarray, np.ndarray]:

@@ -2,7 +2,8 @@
 
 This module owns the bookkeeping around the dynamics: tiling every (design, lock) pair
 into one ``ChainBatch`` whose springs' rest poses hold the animator's style as the
-static equilibrium under gravity, turning each design into its chains' ``ChainDrive``
+static equilibrium under gravity (and carry the model's colliders and clearances when
+the batch collides), turning each design into its chains' ``ChainDrive``
 (forces, wind with seeded gusts, head moves), estimating the memory a batch needs
 before it starts, and cutting the simulated trajectories into the database's units of
 F frames.
@@ -18,7 +19,14 @@ from hairgraph.errors import NodeInputError
 from hairgraph.types import HairModel, ImpulseDesigns, MotionDB
 from hairgraph.types.motion import FORCE, HEAD_MOVE, REGION_NAMES, WIND
 
-from ._chain_model import ChainBatch, ChainDrive, equilibrium_rest_rotations, styled_state
+from ._chain_model import (
+    CONTACT_DAMPING,
+    CONTACT_STIFFNESS,
+    ChainBatch,
+    ChainDrive,
+    equilibrium_rest_rotations,
+    styled_state,
+)
 
 GRAVITY = np.array([0.0, -9.81, 0.0])
 
@@ -28,9 +36,20 @@ def link_positions(n_links: int) -> np.ndarray:
     return (np.arange(n_links) + 0.5) / n_links
 
 
-def batch_model(hair: HairModel, n_designs: int, gravity=GRAVITY) -> tuple[ChainBatch, np.ndarray]:
+def batch_model(
+    hair: HairModel,
+    n_designs: int,
+    gravity=GRAVITY,
+    *,
+    contact: bool = True,
+    contact_stiffness: float = CONTACT_STIFFNESS,
+    contact_damping: float = CONTACT_DAMPING,
+) -> tuple[ChainBatch, np.ndarray]:
     """The (design, lock) chains, design-major: chain b = d * K + k.
 
+    contact: collide with ``hair.colliders`` (when the model has any) at each point's
+    ``hair.clearance`` (zeros when the model has none), with the given stiffness (1/s^2)
+    and damping (1/s) per unit link mass; False: no contact, whatever the model carries.
     returns: the ChainBatch, and q0: (D*K, L, 4) float64, the styled start state
     """
     K, L = hair.n_locks, hair.n_links
@@ -69,8 +88,25 @@ def batch_model(hair: HairModel, n_designs: int, gravity=GRAVITY) -> tuple[Chain
         boundary_offsets=tile(hair.boundary_offsets),
         boundary_stiffness=base.boundary_stiffness,
         boundary_damping=base.boundary_damping,
+        **contact_fields(hair, n_designs, contact, contact_stiffness, contact_damping),
     )
     return model, tile(q_style)
+
+
+def contact_fields(hair: HairModel, n_designs: int, contact: bool, stiffness: float, damping: float) -> dict:
+    """The ChainBatch contact fields of the tiled (design, lock) chains: {} without contact."""
+    col = getattr(hair, "colliders", None)
+    if not contact or col is None or not (col.has_sdf or col.n_capsules > 0):
+        return {}
+    clear = getattr(hair, "clearance", None)
+    if clear is None:
+        clear = np.zeros((hair.n_locks, hair.n_links + 1))
+    return {
+        "colliders": col,
+        "clearance": np.tile(np.asarray(clear, dtype=np.float64), (n_designs, 1)),
+        "contact_stiffness": float(stiffness),
+        "contact_damping": float(damping),
+    }
 
 
 def applies(designs: ImpulseDesigns, lock_ids: tuple) -> np.ndarray:
@@ -154,12 +190,16 @@ def cut_units(
     stride: int,
     fps: float,
     precision: str,
+    colliders=None,
+    clearance: np.ndarray | None = None,
 ) -> MotionDB:
     """Cut each design's trajectory into units of F frames.
 
     parts: the simulated chunks in design order, each a dict of points, velocities
         (C, N, L+1, 3), boundary (C, N, L+1, 2, 3) and head_pose (C, N, 4, 4) for its
         C = D_c * K chains (design-major)
+    colliders, clearance: the solids the chains collided with and the (K, L+1) float64
+        clearances, or None (no contact), recorded in the database for the downstream nodes
     returns: MotionDB with S = D * U units, points (S, F, K, L+1, 3) float32, ...
 
     Each chunk is written straight into the database's float32 arrays: no concatenated
@@ -198,6 +238,8 @@ def cut_units(
         fps=float(fps),
         precision=precision,
         designs=designs,
+        colliders=colliders,
+        clearance=None if clearance is None else np.asarray(clearance, dtype=np.float64),
     )
 
 

@@ -13,7 +13,13 @@ that matching (which only looks at centerline segment angles) is unchanged:
   int8 with one scale per database, delta-coded along frames; the boundary is stored as
   its offset from the centerline point in a frame carried along the chain by parallel
   transport, where it changes slowly;
-- head poses and the designs are stored as they are (small).
+- head poses and the designs are stored as they are (small);
+- the colliders the units were simulated against and the clearances, when the database has
+  them: the capsules and clearances as they are; the head's distance grid (about 0.9 MB as
+  float32, more than the rest of a small database) on every other node (twice the cell: the
+  trilinear error on a head's curvature is ~0.1 mm at 8 mm cells), clamped 1 cm outside (no
+  lock's clearance reaches that far) and quantized to 0.2 mm, delta-coded along z: ~6 kB.
+  A file without them (written before contact existed) loads with both None.
 
 ``save_motion_db`` writes atomically; ``load_motion_db`` validates every array's shape
 and refuses a file that is not one of ours with a ``ValueError`` naming it.
@@ -29,11 +35,13 @@ from pathlib import Path
 import numpy as np
 
 from hairgraph.cache import atomic_write_bytes
-from hairgraph.types import ImpulseDesigns, MotionDB
+from hairgraph.types import Colliders, ImpulseDesigns, MotionDB
 
 FORMAT = "hgdb"
 VERSION = 1
 _DIR_SCALE = 32767.0
+_SDF_STEP = 2e-4  # m, the stored head grid's quantum
+_SDF_CLAMP = 0.01  # m outside, where the stored grid saturates
 
 
 def oct_encode(u: np.ndarray) -> np.ndarray:
@@ -169,7 +177,45 @@ def encode_motion_db(db: MotionDB) -> dict[str, np.ndarray]:
     for f in ImpulseDesigns.__dataclass_fields__:
         if f not in ("names", "lock_ids"):
             arrays[f"design.{f}"] = np.asarray(getattr(db.designs, f))
+    col = getattr(db, "colliders", None)
+    if col is not None:
+        meta["collider_names"] = list(col.names)
+        sdf = np.asarray(col.sdf, dtype=np.float64)
+        stride = 2 if sdf.ndim == 3 and min(sdf.shape) >= 3 else 1
+        sub = sdf[::stride, ::stride, ::stride]
+        q = np.round(np.minimum(sub, _SDF_CLAMP) / _SDF_STEP)
+        meta["sdf_step"] = _SDF_STEP
+        arrays["colliders.sdf"] = _delta(q.astype(np.int16), axis=2) if sub.size else q.astype(np.int16)
+        arrays["colliders.sdf_origin"] = np.asarray(col.sdf_origin, dtype=np.float64)
+        arrays["colliders.sdf_cell"] = np.asarray([col.sdf_cell * stride], dtype=np.float64)
+        arrays["colliders.capsules"] = np.asarray(col.capsules, dtype=np.float64).reshape(-1, 7)
+        arrays["meta"] = np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8)
+    if getattr(db, "clearance", None) is not None:
+        arrays["clearance"] = np.asarray(db.clearance, dtype=np.float64)
     return arrays
+
+
+def _decode_colliders(arrays: dict[str, np.ndarray], meta: dict, K: int, L: int):
+    """The optional colliders and clearance members. -> (Colliders or None, (K, L+1) or None)."""
+    colliders = clearance = None
+    if "colliders.sdf" in arrays:
+        q = arrays["colliders.sdf"]
+        q = _undelta(q, axis=2) if q.size else q
+        sdf = (q.astype(np.float64) * float(meta["sdf_step"])).astype(np.float32)
+        origin = arrays["colliders.sdf_origin"].astype(np.float64)
+        cell = arrays["colliders.sdf_cell"].astype(np.float64)
+        caps = arrays["colliders.capsules"].astype(np.float64)
+        names = tuple(str(n) for n in meta.get("collider_names", []))
+        if sdf.ndim != 3 or origin.shape != (3,) or cell.shape != (1,) or caps.ndim != 2 or caps.shape[1] != 7:
+            raise ValueError("collider arrays have the wrong shapes")
+        if len(names) != caps.shape[0]:
+            raise ValueError("collider names disagree with the capsules")
+        colliders = Colliders(sdf, origin, float(cell[0]), caps, names)
+    if "clearance" in arrays:
+        clearance = arrays["clearance"].astype(np.float64)
+        if clearance.shape != (K, L + 1):
+            raise ValueError("clearance shape disagrees with the arrays")
+    return colliders, clearance
 
 
 def decode_motion_db(arrays: dict[str, np.ndarray], name: str = "motion database") -> MotionDB:
@@ -209,6 +255,7 @@ def decode_motion_db(arrays: dict[str, np.ndarray], name: str = "motion database
         designs = ImpulseDesigns(names=tuple(meta["design_names"]), lock_ids=tuple(meta["design_lock_ids"]), **dfields)
         if len(meta["lock_ids"]) != K or arrays["unit_design"].shape != (S,):
             raise ValueError("lock ids or units disagree with the arrays")
+        colliders, clearance = _decode_colliders(arrays, meta, K, L)
         return MotionDB(
             points=pts.astype(np.float32),
             velocities=vel.astype(np.float32),
@@ -220,6 +267,8 @@ def decode_motion_db(arrays: dict[str, np.ndarray], name: str = "motion database
             fps=float(meta["fps"]),
             precision=str(meta["precision"]),
             designs=designs,
+            colliders=colliders,
+            clearance=clearance,
         )
     except (KeyError, ValueError, TypeError, json.JSONDecodeError) as e:
         raise ValueError(f"{name}: not a readable motion database ({e})") from None

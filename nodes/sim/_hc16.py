@@ -1,9 +1,11 @@
-"""The HC16 benchmark workload (shared/bench/HC16.md) and the `sim` benchmark that times it.
+"""The HC16 benchmark workload (docs/HC16.md) and the `sim` benchmark that times it.
 
-This module owns the exact HC16 batch (``hc16_batch``), its MuJoCo twin (``hc16_mjcf``,
-``mujoco_tip_positions``) used both for timing and as an independent check of the dynamics,
-and ``run_hc16``, which times the OpenCL kernel in float32 and float64, the numpy reference
-and MuJoCo's threaded rollout on the same work and returns the DESIGN.md benchmark dict.
+This module owns the exact HC16 batch (``hc16_batch``), its contact variant
+(``hc16_contact_batch``: the same chains falling onto one sphere, ``CONTACT_SPHERE``), its
+MuJoCo twin (``chain_mjcf``, ``mujoco_rollout``) used both for timing and as an independent
+check of the dynamics, and ``run_hc16``, which times the OpenCL kernel in float32 and float64
+(without and with contact), the numpy reference and MuJoCo's threaded rollout on the same work
+and returns the DESIGN.md benchmark dict.
 The numpy and MuJoCo runs use fewer chains (and numpy fewer steps) and are reported as
 rates; each result says how many chains and steps it ran. Run as
 ``python -m hairgraph_nodes.sim._hc16`` to print the JSON.
@@ -19,6 +21,8 @@ import statistics
 import time
 
 import numpy as np
+
+from hairgraph.types import Colliders
 
 from ._chain_model import ChainBatch, ChainDrive, link_points, qexp
 
@@ -50,6 +54,24 @@ def hc16_batch(B: int = 8192):
     q0 = rest.copy()
     q0[:, 0] = qexp(np.stack([np.zeros(B), np.zeros(B), theta], -1))
     return model, ChainDrive.none(B, L), q0, np.zeros((B, L, 3))
+
+
+# The contact variant's sphere (centre (3) m, radius m), head space: below and ahead of the
+# roots (all at the origin), clear of every start state (the nearest start point is 27 mm
+# outside) and in the path of every chain as it swings down: each of the seven start angles
+# reaches it between steps ~100 and ~220 of the 250 (the horizontal chains last).
+CONTACT_SPHERE = ((0.2, -0.32, 0.0), 0.15)
+
+
+def hc16_contact_batch(B: int = 8192):
+    """HC16 with contact: the same chains and start states, falling onto CONTACT_SPHERE
+    (clearance 0, the default contact stiffness and damping). -> as ``hc16_batch``."""
+    model, drive, q0, w0 = hc16_batch(B)
+    c, r = CONTACT_SPHERE
+    ball = Colliders(
+        np.zeros((0, 0, 0), np.float32), np.zeros(3), 1.0, np.array([[*c, *c, r]], dtype=np.float64), ("ball",)
+    )
+    return ChainBatch(**{**model.__dict__, "colliders": ball}), drive, q0, w0
 
 
 def chain_mjcf(model: ChainBatch, b: int, dt: float) -> str:
@@ -121,35 +143,51 @@ def run_hc16(repeats: int = 3, chains: int = 8192, save=None) -> dict:
     from ._aba_reference import simulate_reference
 
     model, drive, q0, w0 = hc16_batch(chains)
+    contact_model = hc16_contact_batch(chains)[0]
     n_steps = STEPS_PER_FRAME * N_FRAMES
     kw = dict(dt=DT, steps_per_frame=STEPS_PER_FRAME, n_frames=N_FRAMES)
     results, extra = {}, {}
     device = aocl.default_device() if aocl.opencl_available() else None
     compile_s = {}
     pts = {}
-    for key, prec in (("hairgraph_f32", "float32"), ("hairgraph_f64", "float64")):
-        if device is None:
-            continue
-        t = time.perf_counter()
-        # first call: program build + the device's per-size specialisation, timed apart
-        aocl.simulate_opencl(model, drive, q0, w0, dt=DT, steps_per_frame=1, n_frames=1, precision=prec, device=device)
-        compile_s[key] = time.perf_counter() - t
-        times = []
-        for _ in range(repeats):
+    runs = (
+        ("hairgraph_f32", "float32", model),
+        ("hairgraph_f64", "float64", model),
+        ("hairgraph_f32_contact", "float32", contact_model),
+        ("hairgraph_f64_contact", "float64", contact_model),
+    )
+    if device is not None:
+        for key, prec, mdl in runs:
             t = time.perf_counter()
-            res = aocl.simulate_opencl(model, drive, q0, w0, precision=prec, device=device, **kw)
-            times.append(time.perf_counter() - t)
-        pts[key] = res.points
-        s = statistics.median(times)
-        results[key] = {
-            "seconds": s,
-            "rate": chains * n_steps * N_LINKS / s,
-            "unit": "link-steps/s",
-            "repeats": repeats,
-            "chains": chains,
-            "steps": n_steps,
-            "lanes": 16 if prec == "float32" else 8,
-        }
+            # first call: program build + the device's per-size specialisation, timed apart
+            aocl.simulate_opencl(
+                mdl, drive, q0, w0, dt=DT, steps_per_frame=1, n_frames=1, precision=prec, device=device
+            )
+            compile_s[key] = time.perf_counter() - t
+        # the variants interleaved, repeat by repeat: on a shared machine the load drifts, and
+        # the contact/no-contact ratios should compare runs made under the same load
+        times = {key: [] for key, _, _ in runs}
+        for _ in range(repeats):
+            for key, prec, mdl in runs:
+                t = time.perf_counter()
+                res = aocl.simulate_opencl(mdl, drive, q0, w0, precision=prec, device=device, **kw)
+                times[key].append(time.perf_counter() - t)
+                pts[key] = res.points
+        for key, prec, mdl in runs:
+            s = statistics.median(times[key])
+            results[key] = {
+                "seconds": s,
+                "rate": chains * n_steps * N_LINKS / s,
+                "unit": "link-steps/s",
+                "repeats": repeats,
+                "chains": chains,
+                "steps": n_steps,
+                "lanes": 16 if prec == "float32" else 8,
+            }
+            if mdl is contact_model:
+                c, r = CONTACT_SPHERE
+                inside = np.linalg.norm(pts[key] - np.asarray(c), axis=-1) < r + 1e-3
+                results[key]["chains_touching"] = float(inside.any(axis=(1, 2)).mean())
 
     # numpy reference: fewer chains and one frame, scaled to a rate
     nb, ns = min(512, chains), STEPS_PER_FRAME
@@ -209,6 +247,10 @@ def run_hc16(repeats: int = 3, chains: int = 8192, save=None) -> dict:
                 ratios[f"{a}/{b}"] = results[a]["rate"] / results[b]["rate"]
     if "hairgraph_f32" in results and "hairgraph_f64" in results:
         ratios["hairgraph_f64/hairgraph_f32"] = results["hairgraph_f64"]["rate"] / results["hairgraph_f32"]["rate"]
+    for p in ("f32", "f64"):  # what contact costs: the rate with the sphere over the rate without
+        a, b = f"hairgraph_{p}_contact", f"hairgraph_{p}"
+        if a in results and b in results:
+            ratios[f"{a}/{b}"] = results[a]["rate"] / results[b]["rate"]
     return {
         "bench": "sim",
         "machine": {

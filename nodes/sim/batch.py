@@ -10,14 +10,14 @@ from hairgraph import In, NodeInputError, Out, Param, node
 from hairgraph.limits import check_memory
 from hairgraph.types import HairModel, ImpulseDesigns, MotionDB
 
-from ._chain_model import check_stability
+from ._chain_model import CONTACT_DAMPING, CONTACT_STIFFNESS, check_stability
 from ._database import batch_drive, batch_model, cut_units, estimate_bytes, unit_starts
 
 FPS = 24.0
 MEMORY_LIMIT_BYTES = 16 << 30
 
 
-@node("sim.batch", version=1, category="Simulation")
+@node("sim.batch", version=2, category="Simulation")
 class SimBatch:
     """Simulate every lock under every impulse design in one batch: the motion database.
 
@@ -27,7 +27,10 @@ class SimBatch:
     body algorithm, semi-implicit Euler with the joint damping implicit. The springs'
     rest poses make the modelled style the static equilibrium under gravity, so hair
     at rest keeps its shape and every design starts from it. The trajectories are cut
-    into units of F frames at 24 fps.
+    into units of F frames at 24 fps. With ``contact`` the chains collide with the
+    model's solids (the head's distance grid, the user's spheres and capsules): a
+    penalty force at each link's end keeps it its clearance outside, and the database
+    records the solids and clearances it was simulated against.
     """
 
     model = In(HairModel, doc="the sparse hair model: K locks of L links")
@@ -42,6 +45,18 @@ class SimBatch:
         "euler",
         choices=("euler", "midpoint"),
         doc="euler: MuJoCo's semi-implicit Euler; midpoint: velocity terms at the midpoint, no energy drift, 2x cost",
+    )
+    contact = Param(True, doc="collide with the hair model's head and user colliders (when it has them)")
+    contact_stiffness = Param(
+        CONTACT_STIFFNESS,
+        min=1.0,
+        max=1e7,
+        scale="log",
+        unit="1/s^2",
+        doc="contact spring per unit link mass (a resting lock sinks g / stiffness)",
+    )
+    contact_damping = Param(
+        CONTACT_DAMPING, min=0.0, max=1e5, unit="1/s", doc="contact damping per unit link mass, normal velocity"
     )
     chunk_designs = Param(32, min=1, max=100_000, doc="designs per chunk of work (a task on a cluster)")
     db = Out(MotionDB, doc="S units x F frames x K locks")
@@ -60,6 +75,9 @@ class SimBatch:
         scheme,
         chunk_designs,
         ctx,
+        contact=True,
+        contact_stiffness=CONTACT_STIFFNESS,
+        contact_damping=CONTACT_DAMPING,
     ):
         steps = max(1, round(1.0 / (FPS * substep)))
         dt = 1.0 / (FPS * steps)
@@ -76,7 +94,13 @@ class SimBatch:
             if not np.all(np.isfinite(getattr(model, name))):
                 raise NodeInputError(f"hair model: non-finite {name}")
         _refuse_extreme_forces(impulses, model)
-        chains, q0 = batch_model(model, D)
+        chains, q0 = batch_model(
+            model,
+            D,
+            contact=bool(contact),
+            contact_stiffness=float(contact_stiffness),
+            contact_damping=float(contact_damping),
+        )
         try:  # stability depends on the lock, not on the design: check one design's K chains
             check_stability(chains.subset(np.arange(K)), dt)
         except ValueError as e:
@@ -114,7 +138,15 @@ class SimBatch:
         parts = ctx.map(simulate_chunk, chunks, label="designs", message=f"{D * K} chains, {n_frames} frames ({use})")
         ran = precision if use == "opencl" else "float64"
         db = cut_units(
-            parts, impulses, model, frames_per_unit=frames_per_unit, stride=unit_stride, fps=FPS, precision=ran
+            parts,
+            impulses,
+            model,
+            frames_per_unit=frames_per_unit,
+            stride=unit_stride,
+            fps=FPS,
+            precision=ran,
+            colliders=chains.colliders if chains.has_contact else None,
+            clearance=chains.clearance[:K] if chains.has_contact else None,
         )
         if not (np.isfinite(db.points).all() and np.isfinite(db.velocities).all()):
             raise NodeInputError("the simulation produced non-finite positions: a design's forces are too strong")

@@ -7,6 +7,13 @@
 //   the velocity-product terms at omega + dt/2 omega_dot from a predictor ABA, see _aba_reference.step)
 //   -DOUT_FP64 (outputs written as double, also from the float kernel) -DBOUNDARY=0|1 (boundary
 //   targets) -DBSPRING=0|1 (and their springs); float builds add -cl-denorms-are-zero
+//   -DCONTACT=0|1 (head collision, see below) -DCONTACT_SDF=0|1 (a head grid of
+//   SDF_NX x SDF_NY x SDF_NZ nodes) -DNCAPS=<capsule colliders>
+// Contact (as _chain_model.contact_link_forces): a penalty force at each link's distal point,
+// head space, summed over the grid and the capsules; col holds the grid's origin (3), 1/cell,
+// cell, kc, cc, one unused, then from col[8] 8 values per capsule: a (3), b - a (3),
+// 1/|b - a|^2 (0: a sphere), radius;
+// sdf is the grid (REAL, x-major as numpy's C order); each link's clearance is PL_CLR.
 // Layout (structure of arrays, lanes innermost): chains are grouped W at a time; group g's
 // parameter p is at params[(g*NPARAM + p)*W + lane], its state value s at
 // state[(g*NSTATE + s)*W + lane]. The state is q (x,y,z,w) then omega (3) for every link.
@@ -51,7 +58,11 @@
 #define PL_C 6     // damping c
 #define PL_RX 7    // conj(rest) x,y,z,w
 #define PL_WT 11   // link weight of the push force
-#define NPL 12
+#ifndef CONTACT
+#define CONTACT 0
+#endif
+#define PL_CLR 12  // clearance of the link's distal point (CONTACT only)
+#define NPL (12 + CONTACT)
 // per-chain parameters, after the NL*NPL link block
 #define PC_ROOT 0   // root position (3), head space
 #define PC_FORCE 3  // (3)
@@ -257,6 +268,99 @@ inline V3 qlog3(V4 q) {
     return v3(f * x, f * y, f * z);
 }
 
+#if CONTACT
+#if W == 1
+#define VIDX int
+#define CVT_I(x) convert_int(x)
+#define CVT_R(x) CAT(convert_, REAL)(x)
+#else
+#define VIDX CAT(int, W)
+#define CVT_I(x) CAT(convert_int, W)(x)
+#define CVT_R(x) CAT(CAT(convert_, REAL), W)(x)
+#endif
+inline V dot3(V3 a, V3 b) { return a.x * b.x + a.y * b.y + a.z * b.z; }
+// one collider part's force on the point, added to *fl (link coordinates): d, n the signed
+// distance and outward normal (head axes), vl the point's velocity (link coordinates), vh the
+// head-fixed point's velocity (head axes), Rh the link's axes in head axes
+inline void contact_part(const V d, const V3 n, const V clr, const V m, const REAL kc, const REAL cc, const M3 Rh,
+                         const V3 vl, const V3 vh, V3* fl) {
+    const V delta = clr - d;
+    const V3 nl = mtv(Rh, n);
+#if HEAD
+    const V vn = dot3(vl, nl) - dot3(vh, n);
+#else
+    const V vn = dot3(vl, nl);
+#endif
+    V mag = kc * delta - cc * vn;
+    mag = SEL((V)K(0), m * mag, (delta > K(0)) && (mag > K(0)));
+    *fl = add3(*fl, scl3(mag, nl));
+}
+#if CONTACT_SDF
+#define SDF_NYZ (SDF_NY * SDF_NZ)
+inline V gather(__global const REAL* restrict sdf, const VIDX k) {
+#if W == 1
+    return sdf[k];
+#else
+    union { VIDX v; int s[W]; } ki;
+    union { V v; REAL s[W]; } r;
+    ki.v = k;
+    for (int l = 0; l < W; ++l) r.s[l] = sdf[ki.s[l]];
+    return r.v;
+#endif
+}
+// the grid's distance and normalised trilinear gradient: Colliders.sdf_distance, term by term
+inline V sdf_part(__global const REAL* restrict sdf, __global const REAL* restrict col, const V3 p, V3* n) {
+    const REAL ic = col[3];
+    const V gx = (p.x - col[0]) * ic, gy = (p.y - col[1]) * ic, gz = (p.z - col[2]) * ic;
+#define CLAMP_(g, hi) SEL(SEL(g, (V)K(0), g < K(0)), (V)K(hi), g > K(hi))
+    const V cx = CLAMP_(gx, SDF_NX - 1), cy = CLAMP_(gy, SDF_NY - 1), cz = CLAMP_(gz, SDF_NZ - 1);
+#undef CLAMP_
+    const V ox = gx - cx, oy = gy - cy, oz = gz - cz;
+    const V outside = sqrt(ox * ox + oy * oy + oz * oz) * col[4];
+    // floor of a value >= 0 is its truncation; the last cell holds the upper face
+    VIDX ix = CVT_I(cx), iy = CVT_I(cy), iz = CVT_I(cz);
+    ix = SEL(ix, (VIDX)(SDF_NX - 2), ix > SDF_NX - 2);
+    iy = SEL(iy, (VIDX)(SDF_NY - 2), iy > SDF_NY - 2);
+    iz = SEL(iz, (VIDX)(SDF_NZ - 2), iz > SDF_NZ - 2);
+    const V tx = cx - CVT_R(ix), ty = cy - CVT_R(iy), tz = cz - CVT_R(iz);
+    const VIDX k0 = ix * SDF_NYZ + iy * SDF_NZ + iz;
+    const V c000 = gather(sdf, k0), c001 = gather(sdf, k0 + 1);
+    const V c010 = gather(sdf, k0 + SDF_NZ), c011 = gather(sdf, k0 + SDF_NZ + 1);
+    const V c100 = gather(sdf, k0 + SDF_NYZ), c101 = gather(sdf, k0 + SDF_NYZ + 1);
+    const V c110 = gather(sdf, k0 + SDF_NYZ + SDF_NZ), c111 = gather(sdf, k0 + SDF_NYZ + SDF_NZ + 1);
+    const V c00 = c000 + tz * (c001 - c000);
+    const V c01 = c010 + tz * (c011 - c010);
+    const V c10 = c100 + tz * (c101 - c100);
+    const V c11 = c110 + tz * (c111 - c110);
+    const V c0 = c00 + ty * (c01 - c00);
+    const V c1 = c10 + ty * (c11 - c10);
+    const V d = c0 + tx * (c1 - c0);
+    const V dgx = c1 - c0;
+    const V dgy = (c01 - c00) + tx * ((c11 - c10) - (c01 - c00));
+    const V dz0 = (c001 - c000) + ty * ((c011 - c010) - (c001 - c000));
+    const V dz1 = (c101 - c100) + ty * ((c111 - c110) - (c101 - c100));
+    const V dgz = dz0 + tx * (dz1 - dz0);
+    V nn = sqrt(dgx * dgx + dgy * dgy + dgz * dgz);
+    nn = SEL(nn, (V)K(1e-30), nn < K(1e-30));
+    *n = v3(dgx / nn, dgy / nn, dgz / nn);
+    return d + outside;
+}
+#endif
+// capsule c of col: signed distance and outward normal (Colliders.capsule_distance)
+inline V capsule_part(__global const REAL* restrict col, const int c, const V3 p, V3* n) {
+    __global const REAL* cp = col + 8 + 8 * c;
+    const V3 ab = v3((V)cp[3], (V)cp[4], (V)cp[5]);
+    const V3 pa = v3(p.x - cp[0], p.y - cp[1], p.z - cp[2]);
+    V t = dot3(pa, ab) * cp[6];
+    t = SEL(SEL(t, (V)K(0), t < K(0)), (V)K(1), t > K(1));
+    const V3 rel = sub3(pa, scl3(t, ab));
+    V dist = sqrt(dot3(rel, rel));
+    const V ds = SEL(dist, (V)K(1e-30), dist < K(1e-30));
+    *n = v3(rel.x / ds, rel.y / ds, rel.z / ds);
+    return dist - cp[7];
+}
+#endif
+
 // The moving base (root frame) at time t: head rotation Rw, root spatial velocity (w, u) and
 // acceleration (aw, au, gravity folded in) in root coordinates, root world position.
 inline void base_state(const REAL t, const V3 hrot, const V3 htr, const V3 rxe, const V3 pivot, const V3 e,
@@ -338,7 +442,8 @@ __kernel void chain_steps(__global const REAL* restrict params, const REAL t0, c
                           __global OUT* restrict vel, __global OUT* restrict oq, __global OUT* restrict ow,
                           __global const REAL* restrict boff, __global OUT* restrict bnd,
                           __global REAL* restrict bsp, const REAL H, const REAL p00, const REAL p01,
-                          const REAL p10, const REAL p11) {
+                          const REAL p10, const REAL p11, __global const REAL* restrict col,
+                          __global const REAL* restrict sdf) {
     const int g = get_global_id(0);
     __global const REAL* P = params;
     const int pb = g * NPARAM;
@@ -401,6 +506,15 @@ __kernel void chain_steps(__global const REAL* restrict params, const REAL t0, c
 #if FORCING
         V3 fp = fp0, wv = wv0;
 #endif
+#if CONTACT
+        // the distal points in head space: the root plus the joint rotations alone
+        M3 Rh;
+#define ID_(i, j) Rh.a[3 * i + j] = (V)K(i == j ? 1 : 0);
+        EACH9(ID_)
+#undef ID_
+        V3 xh = root;
+        const REAL kc = col[5], ccd = col[6];
+#endif
         // ---- pass 1: velocities and bias forces, root to tip
         for (int i = 0; i < NL; ++i) {
             if (i > 0) {
@@ -441,6 +555,36 @@ __kernel void chain_steps(__global const REAL* restrict params, const REAL t0, c
             pw.x -= cy * fl.z;
             pw.z += cy * fl.x;
             pu = sub3(pu, fl);
+#endif
+#if CONTACT
+            {
+                const V l = PLINK(i, PL_LEN);
+                Rh = mm(Rh, R);
+                xh = v3(xh.x - Rh.a[1] * l, xh.y - Rh.a[4] * l, xh.z - Rh.a[7] * l);  // point i+1
+                // the point's velocity u + w x r, r = (0, -l, 0)
+                const V3 vl = v3(u.x + l * w.z, u.y, u.z - l * w.x);
+#if HEAD
+                const V3 vh = add3(u0, cross3(w0, sub3(xh, root)));
+#else
+                const V3 vh = vl;  // unused
+#endif
+                const V clr = PLINK(i, PL_CLR);
+                V3 fc = v3((V)K(0), (V)K(0), (V)K(0));
+                V3 nrm;
+                V dist;
+#if CONTACT_SDF
+                dist = sdf_part(sdf, col, xh, &nrm);
+                contact_part(dist, nrm, clr, m, kc, ccd, Rh, vl, vh, &fc);
+#endif
+                for (int c = 0; c < NCAPS; ++c) {
+                    dist = capsule_part(col, c, xh, &nrm);
+                    contact_part(dist, nrm, clr, m, kc, ccd, Rh, vl, vh, &fc);
+                }
+                // p -= (r x f, f): r x f = (-l f.z, 0, l f.x)
+                pw.x += l * fc.z;
+                pw.z -= l * fc.x;
+                pu = sub3(pu, fc);
+            }
 #endif
             pwS[i] = pw;
             puS[i] = pu;

@@ -1,0 +1,1 @@
+"""Helpers shared by several node families (no nodes here)."""
