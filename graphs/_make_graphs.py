@@ -168,6 +168,7 @@ def pipeline(g, head, layout, sketch_paths, *, name, database=SIDE_WIND, camera=
         ("track.track", "transition.camera"),
         ("strands.model", "transition.model"),
         ("transition.animation", "twos.animation"),
+        ("deform.units", "twos.units"),  # every key frame is a drawing that is shown
         ("twos.held", "thickness.animation"),
         ("thickness.meshes", "toon.meshes"),
         ("twos.held", "toon.animation"),

@@ -1,15 +1,20 @@
-"""The ``deform.rbf`` node: paper Eq. 3, the matched units bent toward the sketches.
+"""The ``deform.rbf`` node: paper Eq. 3, the matched units bent onto the sketches.
 
 For each key frame and each lock, the unit ``match.find`` chose is taken from the
-database. For a sketched lock, the angle discrepancies between the sketch and the
-unit's projection at the matched frame, one per segment, are spread along the lock by
-Gaussian RBFs of width ``r`` (Eq. 3 in angle space). The correction is realised in 3D
-without changing any segment's length: each segment turns about the key camera's ray
-through its start point (the view axis there) by the angle that moves its projection
-by the correction. Those rotation angles are solved at the unit's first and last
-frames (and at the matched frame, so the key frame follows the sketch) and
-interpolated linearly over the unit's other frames; the boundary lines ride with their
-links. Unsketched locks keep the unit they follow, unbent.
+database. Every lock's unit is first re-attached to the shot's head (the lead sketched
+lock's unit's head pose): its motion relative to its own unit's head is kept, so roots
+stay on the scalp whatever each lock matched. For a sketched lock, the discrepancies
+between the sketch's segment angles and the matched pose's, both in Eq. 1's measure
+(the projected polyline resampled at equal image arc length, as strokes are), are
+spread along the lock by Gaussian RBFs of width ``r`` (Eq. 3); the corrected angles,
+with the stroke's own image spacing, started at the lock's projected root, are then
+realised exactly in 3D by ``_fit.fit_to_stroke``: segment by segment along the camera
+rays, every segment's length kept, the lock outside the head and in sight of the
+camera (a warning names the key frame and lock where no direction allows that). The
+turn each segment took at the key frame is applied to the same segment over the
+unit's other frames, so the unit's motion plays around the sketched pose. Finally no
+centerline point is left inside the colliders (``keep_outside``). Unsketched locks
+keep the unit they follow, unbent.
 """
 
 from __future__ import annotations
@@ -18,72 +23,120 @@ import numpy as np
 
 from hairgraph import In, NodeInputError, Out, Param, node
 from hairgraph.types import MotionDB
-from hairgraph.types.sketch import DeformedUnits, MatchResult, Sketches, wrap_angle
+from hairgraph.types.sketch import DeformedUnits, MatchResult, Sketches, segment_angles, wrap_angle
 
-from ._bend import bend, projected_angles, solve_phi
+from ..camera._pinhole import project
+from ..common.colliders import keep_poses_outside, pose_clearance
+from ..match._project import resample_equal_arc
+from ._fit import HeadFrame, apply_segment_rotations, fit_to_stroke, segment_rotations
 from ._rbf import rbf_correction
 
 
-def interpolate_phi(solved: dict[int, np.ndarray], n_frames: int) -> np.ndarray:
-    """{frame: (B, L) phi} at a few frames -> (F, B, L) float64, linear in between."""
-    fs = sorted(solved)
-    arr = np.stack([solved[f] for f in fs])  # (n, B, L)
-    out = np.empty((n_frames,) + arr.shape[1:])
-    for f in range(n_frames):
-        i = int(np.clip(np.searchsorted(fs, f, side="right") - 1, 0, len(fs) - 1))
-        if fs[i] == f or i == len(fs) - 1:
-            out[f] = arr[i]
-        else:
-            t = (f - fs[i]) / (fs[i + 1] - fs[i])
-            out[f] = (1 - t) * arr[i] + t * arr[i + 1]
-    return out
+def reattach(points: np.ndarray, boundary: np.ndarray, own: np.ndarray, shot: np.ndarray):
+    """Move each lock's poses from its own unit's head onto the shot's head.
+
+    points: (K, F, P, 3), boundary: (K, F, P, 2, 3) float64 world; own: (K, F, 4, 4) each
+    lock's unit head pose; shot: (F, 4, 4) the shot's head pose
+    returns: points, boundary, the same shapes: shot @ own^-1 applied per lock and frame
+    """
+    same = np.all(np.abs(own - shot[None]) < 1e-7, axis=(1, 2, 3))
+    if np.all(same):
+        return points, boundary
+    T = np.einsum("fij,kfjl->kfil", shot, np.linalg.inv(own))  # (K, F, 4, 4)
+    R, t = T[..., :3, :3], T[..., :3, 3]
+    p2 = np.einsum("kfij,kfpj->kfpi", R, points) + t[:, :, None]
+    b2 = np.einsum("kfij,kfpsj->kfpsi", R, boundary) + t[:, :, None, None]
+    keep = same[:, None, None, None]
+    return np.where(keep, points, p2), np.where(keep[..., None], boundary, b2)
 
 
-def deform_key(db: MotionDB, sketch, seq, frm, sketched, r: float, smoothing: float):
+def eq1_angles(points: np.ndarray, cam) -> np.ndarray:
+    """(..., P, 3) world centerlines -> (..., P-1) float64 segment angles in Eq. 1's
+    measure: the projection resampled at equal image arc length."""
+    uv, _ = project(points, cam)
+    return segment_angles(resample_equal_arc(uv))
+
+
+def deform_key(db: MotionDB, sketch, seq, frm, sketched, r: float, smoothing: float, lead: int):
     """One key frame's deformed unit.
 
-    seq, frm: (K,) int64 chosen unit and frame per lock; sketched: (K,) bool
-    returns: points (F, K, L+1, 3) float64, boundary (F, K, L+1, 2, 3) float64,
-        angle offsets (K, L) float64
+    seq, frm: (K,) int64 chosen unit and frame per lock; sketched: (K,) bool; lead: the
+    lock whose unit's head pose is the shot's
+    returns: points (F, K, L+1, 3) float64, boundary (F, K, L+1, 2, 3) float64, angle
+        offsets (K, L) float64, and the ids of the lock indices no direction kept
+        outside the head or in sight (list of (k, why))
     """
     S, F, K, P, _ = db.points.shape
     L = P - 1
     cam = sketch.camera
-    pts = np.asarray(db.points[seq, :, np.arange(K)], np.float64)  # (K, F, P, 3)
-    bnd = np.asarray(db.boundary[seq, :, np.arange(K)], np.float64)  # (K, F, P, 2, 3)
+    lk = np.arange(K)
+    pts = np.asarray(db.points[seq, :, lk], np.float64)  # (K, F, P, 3)
+    bnd = np.asarray(db.boundary[seq, :, lk], np.float64)  # (K, F, P, 2, 3)
+    shot_head = np.asarray(db.head_pose[seq[lead]], np.float64)  # (F, 4, 4)
+    pts, bnd = reattach(pts, bnd, np.asarray(db.head_pose[seq], np.float64), shot_head)
+    colliders = db.colliders
+    clear = pose_clearance(db.clearance) if db.clearance is not None else np.zeros((K, P))
     offsets = np.zeros((K, L))
-    out_p = pts.transpose(1, 0, 2, 3).copy()
-    out_b = bnd.transpose(1, 0, 2, 3, 4).copy()
+    trouble = []
     ks = np.flatnonzero(sketched)
-    if len(ks) == 0:
-        return out_p, out_b, offsets
-    row = {int(k): j for j, k in enumerate(sketch.lock_index.tolist())}
-    target = np.stack([sketch.angles()[row[int(k)]] for k in ks])  # (B, L)
-    fkey = frm[ks]
-    key_pts = pts[ks, fkey]  # (B, P, 3)
-    delta = wrap_angle(target - projected_angles(key_pts, cam))
-    corr = rbf_correction(delta, r, smoothing)  # (B, L): Eq. 3 at the segments
-    offsets[ks] = corr
-    # Solve the rotations at the first, matched and last frames of each lock's unit.
-    solved_at = {}
-    for f in sorted({0, F - 1}):
-        solved_at[f] = solve_phi(pts[ks, f], projected_angles(pts[ks, f], cam) + corr, cam)
-    phi_key = solve_phi(key_pts, projected_angles(key_pts, cam) + corr, cam)
-    phi = np.empty((F, len(ks), L))
-    for b in range(len(ks)):  # each lock has its own matched frame
-        knots = {f: v[b : b + 1] for f, v in solved_at.items()}
-        knots[int(fkey[b])] = phi_key[b : b + 1]
-        phi[:, b] = interpolate_phi(knots, F)[:, 0]
-    for f in range(F):
-        p2, b2 = bend(pts[ks, f], phi[f], cam, bnd[ks, f])
-        out_p[f, ks] = p2
-        out_b[f, ks] = b2
-    return out_p, out_b, offsets
+    if len(ks):
+        row = {int(k): j for j, k in enumerate(sketch.lock_index.tolist())}
+        stroke = np.stack([sketch.points[row[int(k)]] for k in ks])  # (B, P, 2) equal arc length
+        fkey = frm[ks]
+        key_pts = pts[ks, fkey]  # (B, P, 3)
+        a_eq = eq1_angles(key_pts, cam)
+        delta = wrap_angle(segment_angles(stroke) - a_eq)
+        corr = rbf_correction(delta, r, smoothing)  # (B, L): Eq. 3 at the segments
+        offsets[ks] = corr
+        theta = a_eq + corr
+        spacing = np.linalg.norm(np.diff(stroke, axis=1), axis=-1)  # (B, L) px
+        root_uv, _ = project(key_pts[:, 0], cam)
+        seg = spacing[..., None] * np.stack([np.cos(theta), np.sin(theta)], axis=-1)
+        target = np.concatenate([root_uv[:, None], root_uv[:, None] + np.cumsum(seg, axis=1)], axis=1)
+        frame = HeadFrame(shot_head[fkey], colliders)
+        new_key, alpha, outside, visible = fit_to_stroke(key_pts, target, cam, frame, clear[ks])
+        rot = segment_rotations(key_pts, new_key)  # (B, L, 3)
+        p2, b2 = apply_segment_rotations(pts[ks], bnd[ks], rot[:, None])
+        p2[np.arange(len(ks)), fkey] = new_key  # exactly the constructed pose at the key
+        pts[ks], bnd[ks] = p2, recentre_boundary(p2, b2, fkey)
+        for b in range(len(ks)):
+            if not outside[b] or not visible[b]:
+                why = "outside the head" if not outside[b] else "in front of the head"
+                trouble.append(
+                    (int(ks[b]), f"no 3D direction follows the stroke and stays {why}; the closest pose is used")
+                )
+            if alpha[b] < 0.99:
+                trouble.append(
+                    (
+                        int(ks[b]),
+                        f"the stroke is longer than the lock can look from this camera: its shape is "
+                        f"followed at {alpha[b] * 100:.0f}% of its length",
+                    )
+                )
+    if colliders is not None:
+        pts, bnd = keep_poses_outside(pts, bnd, np.broadcast_to(shot_head, (K, F, 4, 4)), colliders, clear[:, None])
+    return pts.transpose(1, 0, 2, 3), bnd.transpose(1, 0, 2, 3, 4), offsets, trouble
 
 
-@node("deform.rbf", version=1, category="Deform")
+def recentre_boundary(points: np.ndarray, boundary: np.ndarray, key: np.ndarray) -> np.ndarray:
+    """Boundary lines moved so their centre lies on the centerline at the key frame.
+
+    The boundary lines follow the links through weak springs and lag behind them in
+    motion, and the rendered lock is built around their centre: at a sketched key frame
+    the drawn lock must be where the stroke is, so the lag is taken out there, and back in
+    smoothly over the unit's other frames (weight (1 - |f - key| / F)^2).
+    points: (B, F, P, 3), boundary: (B, F, P, 2, 3) float64, key: (B,) int64 -> boundary
+    """
+    F = points.shape[1]
+    w = np.clip(1.0 - np.abs(np.arange(F)[None, :] - key[:, None]) / F, 0.0, 1.0) ** 2  # (B, F)
+    lag = 0.5 * (boundary[..., 0, :] + boundary[..., 1, :]) - points  # (B, F, P, 3)
+    return boundary - (w[..., None, None] * lag)[..., None, :]
+
+
+@node("deform.rbf", version=2, category="Deform")
 class DeformRBF:
-    """Paper Eq. 3: bend each key frame's matched unit toward its sketch, lengths kept.
+    """Paper Eq. 3: bend each key frame's matched unit onto its sketch, lengths kept, hair
+    outside the head.
 
     Output DeformedUnits arrays: points (M, F, K, L+1, 3) float64, boundary
     (M, F, K, L+1, 2, 3) float64, head_pose (M, F, 4, 4) float64, angle_offsets (M, K, L).
@@ -111,11 +164,13 @@ class DeformRBF:
         offs = np.empty((M, K, P - 1))
         for m, sk in enumerate(sketches.sketches):
             ctx.progress(m / M, f"key frame {sk.frame}")
-            pts[m], bnd[m], offs[m] = deform_key(
-                db, sk, matches.sequence[m], matches.frame[m], matches.sketched[m], r, smoothing
-            )
             lead = int(sk.lock_index[0])
+            pts[m], bnd[m], offs[m], trouble = deform_key(
+                db, sk, matches.sequence[m], matches.frame[m], matches.sketched[m], r, smoothing, lead
+            )
             head[m] = db.head_pose[matches.sequence[m, lead]]
+            for k, why in trouble:
+                ctx.warn(f"key frame {sk.frame}, lock {db.lock_ids[k]!r}: {why}")
         ctx.progress(1.0)
         return {
             "units": DeformedUnits(

@@ -9,8 +9,11 @@ two are blended with weight S(t), t = (frame - k_i) / (k_(i+1) - k_i), S from Eq
 with the transition's c, in angle space so that every segment keeps its length. Before
 the first key the first unit holds its first frame; after the last key its unit plays
 out and the hair then settles back to the modelled style (the rest pose every design
-starts from) over ``settle_frames``, eased by the same S(t). The camera per frame comes from the camera track, whose length is the
-shot's.
+starts from) over ``settle_frames``, eased by the same S(t). Blends, in-betweens and the
+settling are then kept outside the head and the user colliders the hair model carries
+(``keep_outside``, segment lengths kept; poses already outside are left bit for bit, so
+the key frames stay on their sketches). The camera per frame comes from the camera
+track, whose length is the shot's.
 """
 
 from __future__ import annotations
@@ -21,6 +24,7 @@ from hairgraph import In, NodeInputError, Out, Param, node
 from hairgraph.types import Animation, CameraTrack, HairModel
 from hairgraph.types.sketch import DeformedUnits
 
+from ..common.colliders import keep_poses_outside, pose_clearance
 from ._blend import blend_head, blend_poses, transition_s
 
 
@@ -121,7 +125,7 @@ def settle(
     return pts2, bnd2, head
 
 
-@node("timeline.transition", version=2, category="Timeline", migrations={1: lambda p: {**p, "settle_frames": 0}})
+@node("timeline.transition", version=3, category="Timeline", migrations={1: lambda p: {**p, "settle_frames": 0}})
 class Transition:
     """Blend each key frame's unit into the next with S(t) (paper Eq. 4), into an Animation.
 
@@ -169,6 +173,15 @@ class Transition:
         pts, bnd, head = settle(
             pts, bnd, head, units, model, T, settle_frames, cs[-1] if cs else float(c), playback_rate
         )
+        if model.colliders is not None and model.clearance is not None:
+            ctx.progress(0.8, "keeping hair outside the head")
+            pts, bnd = keep_poses_outside(
+                pts,
+                bnd,
+                np.broadcast_to(head[:, None], pts.shape[:2] + (4, 4)),
+                model.colliders,
+                pose_clearance(model.clearance),
+            )
         ctx.progress(1.0)
         anim = Animation(
             points=pts.astype(np.float32),

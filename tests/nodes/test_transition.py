@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from hairgraph import EvalContext, NodeInputError
-from hairgraph.types import CameraTrack
+from hairgraph.types import CameraTrack, Colliders
 from hairgraph.types.sketch import DeformedUnits
 from hairgraph_nodes.timeline._blend import blend_poses, transition_s
 from hairgraph_nodes.timeline.transition import Transition
@@ -54,6 +54,8 @@ class Model:
     rest_points = np.array([[[0, 0, 0], [0, -0.01, 0], [0, -0.02, 0]]] * 2, dtype=np.float64)
     link_rotations = np.tile([0.0, 0.0, 0.0, 1.0], (2, 2, 1))  # local -y is already down
     boundary_offsets = np.zeros((2, 3, 2, 3))
+    colliders = None
+    clearance = None
 
 
 def units():
@@ -174,3 +176,29 @@ def test_a_slower_playback_keeps_the_key_and_stretches_the_unit():
         axis=-1,
     )
     assert np.allclose(seg, 0.01, rtol=1e-6)
+
+
+class ModelWithBall(Model):
+    """The same locks, and a ball where the blend between the keys would sweep their tips."""
+
+    colliders = Colliders(
+        np.zeros((0, 0, 0), np.float32),
+        np.zeros(3),
+        1.0,
+        np.array([[0.0141, 0.0141, 0, 0.0141, 0.0141, 0, 0.004]]),
+        ("ball",),
+    )
+    clearance = np.full((2, 3), 0.004)
+
+
+def test_blends_stay_outside_the_colliders_and_keys_stay_put():
+    u = units()
+    kw = {"c": 1.0, "c_per_transition": [], "settle_frames": 0, "playback_rate": 1.0, "ctx": EvalContext("t")}
+    free = Transition().compute(u, track(40), Model(), **kw)["animation"].points.astype(np.float64)
+    kept = Transition().compute(u, track(40), ModelWithBall(), **kw)["animation"].points.astype(np.float64)
+    ball = ModelWithBall.colliders
+    assert ball.signed_distance(free[:, :, 2])[0].min() < 0  # without it the tips go through the ball
+    d = ball.signed_distance(kept[:, :, 1:].reshape(-1, 3))[0]
+    assert d.min() > 0.001 - 1e-5  # poses made without the simulation keep 1 mm
+    assert np.allclose(np.linalg.norm(np.diff(kept, axis=2), axis=-1), 0.01, rtol=1e-6)
+    assert np.array_equal(kept[[10, 30]], free[[10, 30]])  # the key frames (outside already) untouched

@@ -1,0 +1,445 @@
+"""Landing a lock on its stroke: the key pose built segment by segment through the camera.
+
+This module owns the 3D construction behind ``deform.rbf``'s key frames. The target is
+an image polyline with the stroke's segment angles (after Eq. 3's correction) and the
+stroke's equal-arc-length spacing, started at the lock's projected root. Each segment
+j, from the point already placed, must reach the camera ray through its target pixel:
+the sphere of the segment's length about its start meets that ray in at most two
+points, a near and a far one (the one-parameter family of 3D directions with the same
+projected angle, cut down to those that also give the right image length). Where both
+exist the one that stays outside the head (by the point's clearance), is not hidden
+behind the head from the camera, and turns the segment least from the matched unit's
+is taken. Where the ray is out of reach the segment points at the ray's closest point,
+which keeps its image angle exactly but draws it shorter; a lock whose stroke is longer
+than it can look is therefore scaled down as a whole (the image spacing times alpha <
+1, found by bisection) so that its shape, the quantity Eq. 1 measures, is kept. The
+segment lengths are never changed. Pure numpy, vectorised over locks.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from hairgraph.types import Camera, Colliders
+
+from ..camera._pinhole import basis, focal_pixels, project
+from ..match._project import resample_equal_arc
+
+OCCLUSION_SAMPLES = 24
+OCCLUDED_DEPTH = 5e-4  # m: a sight line this far inside the head is blocked
+NEAR_POINT_GAP = 0.01  # m: the sight line's last centimetre is the lock's own neighbourhood
+
+
+def pixel_rays(uv: np.ndarray, cam: Camera) -> np.ndarray:
+    """(..., 2) pixels -> (..., 3) float64 unit world directions from the camera centre."""
+    b = basis(cam)
+    f = focal_pixels(cam)
+    x = (np.asarray(uv, np.float64)[..., 0] - 0.5 * cam.width) / f
+    y = (np.asarray(uv, np.float64)[..., 1] - 0.5 * cam.height) / f
+    d = b[2] + x[..., None] * b[0] + y[..., None] * b[1]
+    return d / np.linalg.norm(d, axis=-1, keepdims=True)
+
+
+class HeadFrame:
+    """World <-> head space for B locks (each at its own frame), and the colliders there.
+
+    pose: (B, 4, 4) float64 head transforms (head space -> world); colliders: Colliders or None
+    """
+
+    def __init__(self, pose: np.ndarray, colliders: Colliders | None):
+        pose = np.asarray(pose, np.float64)
+        self.R = pose[:, :3, :3]
+        self.t = pose[:, :3, 3]
+        self.colliders = colliders
+
+    def subset(self, idx) -> HeadFrame:
+        pose = np.zeros((len(idx), 4, 4))
+        pose[:, :3, :3], pose[:, :3, 3], pose[:, 3, 3] = self.R[idx], self.t[idx], 1.0
+        return HeadFrame(pose, self.colliders)
+
+    def to_head(self, x: np.ndarray) -> np.ndarray:
+        """(B, ..., 3) world -> (B, ..., 3) head space."""
+        x = np.asarray(x, np.float64)
+        flat = x.reshape(x.shape[0], -1, 3) - self.t[:, None]
+        return np.einsum("bni,bij->bnj", flat, self.R).reshape(x.shape)
+
+    def to_world(self, x: np.ndarray) -> np.ndarray:
+        x = np.asarray(x, np.float64)
+        flat = x.reshape(x.shape[0], -1, 3)
+        return (np.einsum("bij,bnj->bni", self.R, flat) + self.t[:, None]).reshape(x.shape)
+
+    def distance(self, x_world: np.ndarray) -> np.ndarray:
+        """(B, ..., 3) world points -> (B, ...) float64 signed distance (+inf without colliders)."""
+        if self.colliders is None:
+            return np.full(np.shape(x_world)[:-1], np.inf)
+        return self.colliders.signed_distance(self.to_head(x_world))[0]
+
+    def occluded(self, eye: np.ndarray, x_world: np.ndarray) -> np.ndarray:
+        """(B, 3) world points -> (B,) bool: the head blocks the sight line from ``eye``."""
+        if self.colliders is None:
+            return np.zeros(np.shape(x_world)[:-1], bool)
+        v = np.asarray(x_world, np.float64) - eye
+        dist = np.linalg.norm(v, axis=-1, keepdims=True)
+        stop = np.maximum(dist - NEAR_POINT_GAP, 0.0) / np.maximum(dist, 1e-300)  # fraction of the way
+        s = np.linspace(0.0, 1.0, OCCLUSION_SAMPLES)
+        pts = eye + v[:, None, :] * (s[None, :, None] * stop[:, None, :])
+        return np.any(self.distance(pts) < -OCCLUDED_DEPTH, axis=-1)
+
+
+def _candidates(p, ray, eye, length):
+    """Where a segment of ``length`` from p meets each ray: near, far and whether reached.
+
+    p: (B, 3), ray: (B, 3) unit, eye: (3,), length: (B,) -> near, far (B, 3), reach (B,)
+    """
+    w = p - eye
+    b = (ray * w).sum(-1)
+    disc = b * b - (w * w).sum(-1) + length * length
+    reach = (disc >= 0.0) & (b + np.sqrt(np.maximum(disc, 0.0)) > 0.0)
+    root = np.sqrt(np.maximum(disc, 0.0))
+    near = eye + np.maximum(b - root, 0.0)[:, None] * ray
+    far = eye + (b + root)[:, None] * ray
+    # out of reach: toward the foot of the perpendicular on the ray (the image angle is kept)
+    foot = eye + b[:, None] * ray
+    to = foot - p
+    closest = p + to * (length / np.maximum(np.linalg.norm(to, axis=-1), 1e-300))[:, None]
+    near = np.where(reach[:, None], near, closest)
+    far = np.where(reach[:, None], far, closest)
+    # a near root behind the camera is no candidate: use the far one twice
+    near = np.where(((b - root) > 0.0)[:, None], near, far)
+    return near, far, reach
+
+
+def push_out(p: np.ndarray, parent: np.ndarray, length: np.ndarray, frame: HeadFrame, clear: np.ndarray):
+    """Points on the spheres |x - parent| = length moved out of the colliders along their
+    normals (in head space), back on their spheres after each push. (B, 3) -> (B, 3)."""
+    x = frame.to_head(p)
+    par = frame.to_head(parent)
+    for _ in range(8):
+        d, n = frame.colliders.signed_distance(x)
+        need = clear - d
+        if not np.any(need > 1e-7):
+            break
+        x = x + np.maximum(need, 0.0)[:, None] * n
+        v = x - par
+        x = par + v * (length / np.maximum(np.linalg.norm(v, axis=-1), 1e-300))[:, None]
+    return frame.to_world(x)
+
+
+def along_polyline(poly: np.ndarray, s: np.ndarray) -> np.ndarray:
+    """Points at arc lengths s along polylines (clamped to their ends).
+
+    poly: (B, P, 2) float64, s: (B, Q) float64 -> (B, Q, 2) float64
+    """
+    seg = np.linalg.norm(np.diff(poly, axis=1), axis=-1)  # (B, P-1)
+    cum = np.concatenate([np.zeros((len(poly), 1)), np.cumsum(seg, axis=1)], axis=1)
+    s = np.clip(s, 0.0, cum[:, -1:])
+    i = np.clip((cum[:, None, :] <= s[:, :, None]).sum(-1) - 1, 0, poly.shape[1] - 2)  # (B, Q)
+    c0 = np.take_along_axis(cum, i, 1)
+    sl = np.take_along_axis(seg, i, 1)
+    w = np.where(sl > 0, (s - c0) / np.where(sl > 0, sl, 1.0), 0.0)[..., None]
+    a = np.take_along_axis(poly, i[..., None], 1)
+    b = np.take_along_axis(poly, (i + 1)[..., None], 1)
+    return (1.0 - w) * a + w * b
+
+
+def plan_advances(own, length, depth, focal, total, reach_margin=0.95):
+    """How much of the stroke (image arc length) each segment should cover.
+
+    own: (B, L) float64 px, the matched pose's image segment lengths; length: (B, L) m;
+    depth: (B, L) m, the segments' depths; focal: px; total: (B,) px, the stroke's length
+    returns: (B, L) float64 px, in proportion to ``own`` (so each segment keeps its tilt
+    toward or away from the camera, and a lock leaving the scalp foreshortened is not
+    forced flat against it) but never past what the segment can show lying parallel to
+    the image (``reach_margin`` of focal * length / depth): water-filling, the share of
+    the capped segments going to the others, so a stroke the whole lock can reach is
+    reached.
+    """
+    cap = reach_margin * focal * length / np.maximum(depth, 1e-9)
+    lo = np.zeros(len(own))
+    hi = np.maximum(cap / own, 0.0).max(axis=1) + 1.0
+    for _ in range(40):  # bisection on the common scale of the uncapped segments
+        mid = 0.5 * (lo + hi)
+        short = np.minimum(mid[:, None] * own, cap).sum(1) < total
+        lo, hi = np.where(short, mid, lo), np.where(short, hi, mid)
+    return np.minimum(hi[:, None] * own, cap)
+
+
+def build_along_rays(
+    points: np.ndarray,
+    target_uv: np.ndarray,
+    cam: Camera,
+    frame: HeadFrame,
+    clear: np.ndarray,
+    alpha: np.ndarray,
+):
+    """One construction pass at image scale ``alpha`` (about the projected root).
+
+    points: (B, P, 3) float64 world, the matched pose (root first); target_uv: (B, P, 2)
+    float64 pixels, the target polyline, its first point on the projected root;
+    clear: (B, P) float64; alpha: (B,) float64
+    returns: new points (B, P, 3) float64, reached (B,) bool (every segment met its
+    ray), outside (B,) bool, visible (B,) bool (for every placed point)
+
+    The targets are absolute (not relative to the point just placed), so a segment that
+    had to leave its ray to stay outside the head lets the next ones come back onto the
+    stroke.
+    """
+    B, P, _ = points.shape
+    eye = np.asarray(cam.position, np.float64)
+    orig_dir = np.diff(points, axis=1)
+    length = np.linalg.norm(orig_dir, axis=-1)
+    orig_dir = orig_dir / np.maximum(length, 1e-300)[..., None]
+    # Eq. 1 compares shapes at equal image arc length, so which link lands where along
+    # the stroke is free: see plan_advances; each segment then takes its planned share of
+    # what is left of the stroke, or as much of it as it can reach.
+    own_uv, depth = project(points, cam)
+    own = np.maximum(np.linalg.norm(np.diff(own_uv, axis=1), axis=-1), 1e-9)  # (B, L)
+    poly = target_uv[:, :1] + alpha[:, None, None] * (target_uv - target_uv[:, :1])
+    total = np.linalg.norm(np.diff(poly, axis=1), axis=-1).sum(1)
+    plan = plan_advances(own, length, 0.5 * (depth[:, 1:] + depth[:, :-1]), focal_pixels(cam), total)
+    plan_left = np.cumsum(plan[:, ::-1], axis=1)[:, ::-1]
+    sigma = np.zeros(B)
+    out = np.empty_like(points)
+    out[:, 0] = points[:, 0]
+    reached = np.ones(B, bool)
+    outside = np.ones(B, bool)
+    visible = np.ones(B, bool)
+    for j in range(P - 1):
+        want = (total - sigma) * plan[:, j] / np.maximum(plan_left[:, j], 1e-12) if j < P - 2 else total - sigma
+        lo, hi = np.zeros(B), want.copy()
+        w = out[:, j] - eye
+
+        def reachable(adv, j=j, w=w, sigma=sigma):
+            r = pixel_rays(along_polyline(poly, (sigma + adv)[:, None])[:, 0], cam)
+            b = (r * w).sum(-1)
+            return b * b - (w * w).sum(-1) + length[:, j] ** 2 >= 0.0
+
+        full = reachable(want)
+        if not np.all(full):  # the largest advance whose ray the segment still meets
+            for _ in range(10):
+                mid = 0.5 * (lo + hi)
+                ok = reachable(mid)
+                lo, hi = np.where(ok, mid, lo), np.where(ok, hi, mid)
+        adv = np.where(full, want, lo)
+        sigma = sigma + adv
+        ray = pixel_rays(along_polyline(poly, sigma[:, None])[:, 0], cam)
+        near, far, reach = _candidates(out[:, j], ray, eye, length[:, j])
+        score, ok_out, ok_vis = [], [], []
+        for c in (near, far):
+            o = frame.distance(c) >= clear[:, j + 1] - 1e-6
+            v = ~frame.occluded(eye, c)
+            turn = 1.0 - ((c - out[:, j]) / length[:, j, None] * orig_dir[:, j]).sum(-1)
+            score.append(4.0 * ~o + 2.0 * ~v + turn)
+            ok_out.append(o)
+            ok_vis.append(v)
+        take_far = score[1] < score[0]
+        placed = np.where(take_far[:, None], far, near)
+        placed_out = np.where(take_far, ok_out[1], ok_out[0])
+        if frame.colliders is not None and not np.all(placed_out):
+            # neither point on the ray is outside: the nearest outside point of the sphere
+            bad = np.flatnonzero(~placed_out)
+            sub = frame.subset(bad)
+            placed[bad] = push_out(placed[bad], out[bad, j], length[bad, j], sub, clear[bad, j + 1])
+            placed_out[bad] = sub.distance(placed[bad]) >= clear[bad, j + 1] - 1e-5
+        out[:, j + 1] = placed
+        reached &= full if j == P - 2 else reach
+        outside &= placed_out
+        visible &= np.where(take_far, ok_vis[1], ok_vis[0])
+    reached &= sigma >= total - 1e-6
+    return out, reached, outside, visible
+
+
+def smooth_polyline(poly: np.ndarray, per_segment: int = 8) -> np.ndarray:
+    """A natural cubic spline through each polyline's points, by arc length, sampled densely.
+
+    poly: (B, P, 2) float64 -> (B, (P-1)*per_segment+1, 2) float64. A lock's points land on
+    this curve between the stroke's points: on the curve, not on the polyline's straight
+    pieces, the lock's chords and the stroke's are chords of one smooth curve, and their
+    angles in Eq. 1's measure agree far better than chords cutting a polyline's corners.
+    """
+    from scipy.interpolate import CubicSpline
+
+    seg = np.linalg.norm(np.diff(poly, axis=1), axis=-1)
+    out = np.empty((poly.shape[0], (poly.shape[1] - 1) * per_segment + 1, 2))
+    for b in range(poly.shape[0]):
+        cum = np.concatenate([[0.0], np.cumsum(np.maximum(seg[b], 1e-9))])
+        t = np.interp(np.linspace(0, poly.shape[1] - 1, out.shape[1]), np.arange(poly.shape[1]), cum)
+        out[b] = CubicSpline(cum, poly[b], axis=0, bc_type="natural")(t)
+    return out
+
+
+def _fit_once(points, target_uv, cam, frame, clear, bisections):
+    target_uv = smooth_polyline(target_uv)
+    B = points.shape[0]
+    alpha = np.ones(B)
+    best, reached, outside, visible = build_along_rays(points, target_uv, cam, frame, clear, alpha)
+    short = ~reached
+    if np.any(short):  # the stroke is longer than the lock can look: scale it about the root
+        idx = np.flatnonzero(short)
+        lo, hi = np.zeros(len(idx)), np.ones(len(idx))
+        sub = (points[idx], target_uv[idx], cam, frame.subset(idx), clear[idx])
+        keep = build_along_rays(*sub, np.full(len(idx), 1e-3))
+        for _ in range(bisections):
+            mid = 0.5 * (lo + hi)
+            res = build_along_rays(*sub, mid)
+            ok = res[1]
+            lo = np.where(ok, mid, lo)
+            hi = np.where(ok, hi, mid)
+            for dst, src in zip(keep, res):
+                dst[ok] = src[ok]
+        best[idx], outside[idx], visible[idx] = keep[0], keep[2], keep[3]
+        alpha[idx] = lo
+    return best, alpha, outside, visible
+
+
+def fit_to_stroke(
+    points: np.ndarray,
+    target_uv: np.ndarray,
+    cam: Camera,
+    frame: HeadFrame,
+    clear: np.ndarray,
+    *,
+    bisections: int = 12,
+    refinements: int = 0,
+):
+    """The key pose of B locks whose projections follow their target polylines.
+
+    points: (B, P, 3) float64 world, the matched unit's pose at the key frame
+    target_uv: (B, P, 2) float64 pixels, the target polyline at equal arc length (Eq. 1's
+        measure), starting at the projected root, root first
+    clear: (B, P) float64, metres each point stays outside the colliders
+    returns: points (B, P, 3) float64 (segment lengths as given), alpha (B,) float64 (the
+        image scale used: 1 where the stroke is reachable), outside (B,) bool, visible
+        (B,) bool (False: no direction kept that lock outside the head / in sight)
+
+    The lock's projected points lie on the polyline, but where its links are spaced
+    unequally in the image its chords cut the polyline's corners a little differently
+    from the polyline's own; a few refinements aim at the polyline displaced by what is
+    left over in Eq. 1's measure, keeping each lock's best.
+    """
+    target_uv = np.asarray(target_uv, np.float64)
+    if refinements == 0:
+        best, alpha, outside, visible = _fit_once(points, target_uv, cam, frame, clear, bisections)
+        best = polish(best, target_uv[:, :1] + alpha[:, None, None] * (target_uv - target_uv[:, :1]), cam, frame, clear)
+        return best, alpha, outside, visible
+
+    def residual(pose):
+        uv, _ = project(pose, cam)
+        return target_uv - resample_equal_arc(uv)
+
+    aim = target_uv.copy()
+    best, alpha, outside, visible = _fit_once(points, aim, cam, frame, clear, bisections)
+    err = np.abs(residual(best)).sum(axis=(1, 2))
+    for _ in range(refinements):
+        aim = aim + residual(best)
+        aim[:, 0] = target_uv[:, 0]
+        cand = _fit_once(points, aim, cam, frame, clear, bisections)
+        e = np.abs(residual(cand[0])).sum(axis=(1, 2))
+        better = e < err
+        if not np.any(better):
+            break
+        err = np.where(better, e, err)
+        for dst, src in zip((best, alpha, outside, visible), cand):
+            dst[better] = src[better]
+    return best, alpha, outside, visible
+
+
+COLLISION_PX_PER_MM = 20.0  # weight of a clearance violation against a pixel of misfit
+
+
+def polish(points: np.ndarray, target_uv: np.ndarray, cam: Camera, frame: HeadFrame, clear: np.ndarray):
+    """Refine constructed key poses so Eq. 1's measure of their projection meets the target.
+
+    The construction puts the lock's points on the stroke's curve, but its chords and the
+    stroke's differ where their points do; a least-squares fit (scipy's trust-region
+    least_squares) over every segment's direction (two angles each, lengths fixed) drives
+    the equal-arc-length resampled projection onto the target points, with a clearance
+    violation weighed as COLLISION_PX_PER_MM pixels per millimetre, so it never buys fit
+    by entering the head.
+    points: (B, P, 3) float64 world (constructed); target_uv: (B, P, 2) float64;
+    clear: (B, P) float64 -> points (B, P, 3) float64, each lock kept only if better
+    """
+    from scipy.optimize import least_squares
+    from scipy.sparse import block_diag
+
+    B, P, _ = points.shape
+    L = P - 1
+    seg0 = np.diff(points, axis=1)
+    length = np.linalg.norm(seg0, axis=-1)  # (B, L)
+    d0 = seg0 / np.maximum(length, 1e-300)[..., None]
+    # two unit axes perpendicular to each segment span its rotation vector's plane
+    helper = np.where(np.abs(d0[..., :1]) < 0.9, np.array([1.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0]))
+    e1 = np.cross(d0, helper)
+    e1 /= np.linalg.norm(e1, axis=-1, keepdims=True)
+    e2 = np.cross(d0, e1)
+    root = points[:, :1]
+
+    def pose(x):
+        rv = x.reshape(B, L, 2)
+        seg = rotate_by(d0, rv[..., :1] * e1 + rv[..., 1:] * e2) * length[..., None]
+        return np.concatenate([root, root + np.cumsum(seg, axis=1)], axis=1)
+
+    def residual_rows(x):  # (B, 3L): the fit (2L) and the clearance violations (L), per lock
+        q = pose(x)
+        uv, _ = project(q, cam)
+        fit = (resample_equal_arc(uv) - target_uv)[:, 1:].reshape(B, 2 * L)
+        if frame.colliders is None:
+            hit = np.zeros((B, L))
+        else:
+            hit = np.maximum(clear - frame.distance(q), 0.0)[:, 1:] * (1000.0 * COLLISION_PX_PER_MM)
+        return np.concatenate([fit, hit], axis=1)
+
+    x0 = np.zeros(B * 2 * L)
+    sparsity = block_diag([np.ones((3 * L, 2 * L))] * B)  # locks are independent
+    sol = least_squares(
+        lambda x: residual_rows(x).ravel(),
+        x0,
+        method="trf",
+        jac_sparsity=sparsity,
+        x_scale=0.05,
+        max_nfev=80,
+        ftol=1e-10,
+    )
+    before = (residual_rows(x0) ** 2).sum(1)
+    after = (residual_rows(sol.x) ** 2).sum(1)
+    return np.where((after < before)[:, None, None], pose(sol.x), points)
+
+
+def segment_rotations(before: np.ndarray, after: np.ndarray) -> np.ndarray:
+    """The smallest rotation of each segment from one pose to another, as rotation vectors.
+
+    before, after: (B, P, 3) float64 -> (B, P-1, 3) float64 (rad, world axes)
+    """
+    a = np.diff(before, axis=1)
+    b = np.diff(after, axis=1)
+    a = a / np.maximum(np.linalg.norm(a, axis=-1, keepdims=True), 1e-300)
+    b = b / np.maximum(np.linalg.norm(b, axis=-1, keepdims=True), 1e-300)
+    axis = np.cross(a, b)
+    s = np.linalg.norm(axis, axis=-1)
+    ang = np.arctan2(s, (a * b).sum(-1))
+    return axis / np.maximum(s, 1e-300)[..., None] * ang[..., None]
+
+
+def rotate_by(v: np.ndarray, rotvec: np.ndarray) -> np.ndarray:
+    """Rodrigues: vectors (..., 3) by rotation vectors (..., 3) (broadcast). -> (..., 3)."""
+    ang = np.linalg.norm(rotvec, axis=-1, keepdims=True)
+    k = rotvec / np.maximum(ang, 1e-300)
+    c, s = np.cos(ang), np.sin(ang)
+    return v * c + np.cross(k, v) * s + k * (k * v).sum(-1, keepdims=True) * (1.0 - c)
+
+
+def apply_segment_rotations(points: np.ndarray, boundary: np.ndarray, rotvec: np.ndarray):
+    """Turn each segment of a pose by its rotation and re-chain it from the root.
+
+    points: (..., P, 3) float64; boundary: (..., P, 2, 3) float64; rotvec: (..., P-1, 3)
+    returns: points, boundary of the same shapes; segment lengths kept; each boundary
+    point's offset turns with link min(j, L-1)
+    """
+    seg = rotate_by(np.diff(points, axis=-2), rotvec)
+    root = points[..., :1, :]
+    out = np.concatenate([root, root + np.cumsum(seg, axis=-2)], axis=-2)
+    P = points.shape[-2]
+    link = np.minimum(np.arange(P), P - 2)
+    off = boundary - points[..., None, :]
+    bnd = out[..., None, :] + rotate_by(off, rotvec[..., link, None, :])
+    return out, bnd
