@@ -1,12 +1,15 @@
-"""Generate the built-in head meshes under ``assets/`` (run once; the PLY files are shipped).
+"""Generate the built-in heads under ``assets/`` (run once; the PLY and PNG files are shipped).
 
 This script owns how ``builtin:head`` and ``builtin:head2`` were made, so they can be
 regenerated or restyled: a subdivided icosphere is deformed by smooth, positive
 scalings and radial bumps (an ellipsoid cranium, a jaw that tapers to a small pointed
 chin, a nose, ears). Every step maps the sphere one-to-one with a positive Jacobian,
-so the result stays watertight, free of self-intersections and outward wound.
+so the result stays watertight, free of self-intersections and outward wound. Their
+face textures (``HEAD_face.png``) are painted by ``_face_texture`` onto the shipped
+meshes; by default only those are remade, since the hair layouts' roots sit on the
+meshes (``--meshes`` remakes the geometry too).
 
-    .venv/bin/python -m hairgraph_nodes.mesh._make_builtin_heads
+    .venv/bin/python -m hairgraph_nodes.mesh._make_builtin_heads [--meshes]
 """
 
 from __future__ import annotations
@@ -78,17 +81,27 @@ def make_head(style: str, subdivisions: int = 4) -> tuple[np.ndarray, np.ndarray
     return p, faces
 
 
-def main() -> None:
+def main(meshes: bool = False) -> None:
     import trimesh
+    from PIL import Image
+
+    from ._face_texture import paint_face
 
     ASSETS.mkdir(exist_ok=True)
     for style in ("head", "head2"):
-        v, f = make_head(style)
-        mesh = trimesh.Trimesh(v, f, process=False)
-        assert mesh.is_watertight and mesh.is_winding_consistent and mesh.volume > 0, style
-        data = trimesh.exchange.ply.export_ply(mesh, encoding="binary", include_attributes=False)
-        (ASSETS / f"{style}.ply").write_bytes(data)
+        ply = ASSETS / f"{style}.ply"
+        if meshes or not ply.is_file():
+            v, f = make_head(style)
+            mesh = trimesh.Trimesh(v, f, process=False)
+            assert mesh.is_watertight and mesh.is_winding_consistent and mesh.volume > 0, style
+            ply.write_bytes(trimesh.exchange.ply.export_ply(mesh, encoding="binary", include_attributes=False))
+        # Painted on the mesh as shipped (and as mesh.load_head reads it).
+        shipped = trimesh.load(str(ply), process=False)
+        tex = paint_face(np.asarray(shipped.vertices, dtype=np.float64), np.asarray(shipped.faces), style)
+        Image.fromarray(tex).save(ASSETS / f"{style}_face.png", optimize=True)
 
 
 if __name__ == "__main__":
-    main()
+    import sys
+
+    main(meshes="--meshes" in sys.argv[1:])

@@ -1,1 +1,1 @@
-"""The built-in head meshes (PLY), made by ``_make_builtin_heads``; a package so installs ship them."""
+"""The built-in heads: meshes (PLY) and painted faces (PNG), made by ``_make_builtin_heads``; a package so installs ship them."""
