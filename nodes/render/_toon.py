@@ -12,7 +12,11 @@ depth kinks (a lock folding over itself), all at ``supersample`` times the outpu
 size, and box-filters down: the anti-aliasing. Pyrender's own 4x MSAA resolve
 averages codes at object edges; those pixels always lie under an outline. No custom
 GL shader and no private pyrender API are needed, and thresholds apply per pixel,
-so bands have smooth edges and hold still from frame to frame. The camera is the
+so bands have smooth edges and hold still from frame to frame. A head with its own
+colours (a texture through its uv, or vertex colours) gets a second, head-only FLAT
+pass that draws those colours (``CodeRenderer.render_head_colour``); the bands then multiply them by
+the skin's tone ratios instead of using the flat skin colours. Locks can each have
+their own palette (per group). The camera is the
 project's one pinhole model, ``hairgraph.types.Camera``: the render's pose is its
 ``gl_pose()`` and its intrinsics its focal length and image centre, so a rendered
 pixel is exactly where ``Camera.project`` puts the point.
@@ -59,19 +63,42 @@ class ToonStyle:
     depth_edge: float = 0.004
 
 
-def palette(style: ToonStyle, n_locks: int) -> np.ndarray:
-    """(MAX_OBJECTS + 1, 4, 3) uint8 colours by object id and tone slot."""
+DEEP_FACTOR = 0.72  # the third band: the shadow colour darkened by this
+
+
+def palette(style: ToonStyle, n_locks: int, lock_colours: np.ndarray | None = None) -> np.ndarray:
+    """(MAX_OBJECTS + 1, 4, 3) uint8 colours by object id and tone slot.
+
+    lock_colours: (n_locks, 3, 3) float RGB in [0, 1] or None: each lock's lit, shadow
+        and highlight colour (a per-group palette); None: the style's hair colours
+    """
     pal = np.zeros((MAX_OBJECTS + 1, 4, 3), dtype=np.float64)
 
-    def deep(c):  # the third band: a darker shadow
-        return np.asarray(c) * 0.72
+    def deep(c):
+        return np.asarray(c) * DEEP_FACTOR
 
     skin = [style.skin, style.skin_shadow, deep(style.skin_shadow), style.skin]
     hair = [style.hair, style.hair_shadow, deep(style.hair_shadow), style.hair_highlight]
     pal[HEAD_ID] = skin
-    pal[FIRST_LOCK_ID : FIRST_LOCK_ID + n_locks] = hair
+    if lock_colours is None:
+        pal[FIRST_LOCK_ID : FIRST_LOCK_ID + n_locks] = hair
+    else:
+        lc = np.asarray(lock_colours, dtype=np.float64).reshape(n_locks, 3, 3)
+        pal[FIRST_LOCK_ID : FIRST_LOCK_ID + n_locks] = lc[:, [0, 1, 1, 2]] * [[1.0], [1.0], [DEEP_FACTOR], [1.0]]
     pal[SCALP_ID] = [style.hair_shadow, style.hair_shadow, deep(style.hair_shadow), style.hair_shadow]
     return np.clip(np.round(pal * 255.0), 0, 255).astype(np.uint8)
+
+
+def head_tone_factors(style: ToonStyle) -> np.ndarray:
+    """(4, 3) float32 per-channel multipliers of a head's own colour by tone slot.
+
+    Lit (and the unused highlight slot) 1; shadow skin_shadow / skin, the ratio the
+    flat skin look darkens by; deep that times ``DEEP_FACTOR``. A skin channel of
+    (nearly) zero takes skin_shadow's value as the ratio (as if that channel were 1).
+    """
+    skin, shadow = np.asarray(style.skin, dtype=np.float64), np.asarray(style.skin_shadow, dtype=np.float64)
+    ratio = np.where(skin > 0.5 / 255.0, shadow / np.maximum(skin, 1e-12), shadow)
+    return np.stack([np.ones(3), ratio, ratio * DEEP_FACTOR, np.ones(3)]).astype(np.float32)
 
 
 def scalp_faces(vertices: np.ndarray, faces: np.ndarray, roots: np.ndarray, radius: float) -> np.ndarray:
@@ -153,11 +180,15 @@ def shade(
     style: ToonStyle,
     background: np.ndarray,
     supersample: int,
+    head_colour: np.ndarray | None = None,
 ) -> np.ndarray:
     """The cel image from one code render of a window of the supersampled frame.
 
     code: (h, w, 3) uint8, the FLAT render of the code colours in the window
     depth: (h, w) float32, metres, 0 where nothing was drawn
+    head_colour: (h, w, 3) uint8 or None, the head's own colour (``render_head_colour``)
+        in the same window: head pixels then take it times ``head_tone_factors`` of
+        their band instead of the palette's flat skin colours
     origin: (row, column) of the window's top left in the supersampled frame, both
         multiples of ``supersample``, as are h and w
     pal: palette(); background: (H, W, 3) uint8, the output-sized background
@@ -177,6 +208,8 @@ def shade(
     y0, y1 = max(0, (rows[0] - pad) // s * s), min(code.shape[0], -(-(rows[-1] + 1 + pad) // s) * s)
     x0, x1 = max(0, (cols[0] - pad) // s * s), min(code.shape[1], -(-(cols[-1] + 1 + pad) // s) * s)
     code, depth = code[y0:y1, x0:x1], depth[y0:y1, x0:x1]
+    if head_colour is not None:
+        head_colour = head_colour[y0:y1, x0:x1]
     oy, ox = (origin[0] + y0) // s, (origin[1] + x0) // s  # output pixels
     h, w = code.shape[0] // s, code.shape[1] // s
     bg = background[oy : oy + h, ox : ox + w]
@@ -193,6 +226,10 @@ def shade(
         hl = (code[..., 1].astype(np.float32) * (1.0 / 255.0) > 1.0 - style.specular_width) & ~shadow
         tone[hl & (ids >= FIRST_LOCK_ID)] = HIGHLIGHT
     flat = pal.reshape(-1, 3)[ids.astype(np.intp) * 4 + tone]
+    if head_colour is not None:
+        is_head = ids == HEAD_ID
+        lit = head_colour[is_head].astype(np.float32) * head_tone_factors(style)[tone[is_head]]
+        flat[is_head] = np.clip(np.round(lit), 0, 255).astype(np.uint8)
     img = np.where((ids == 0)[..., None], bg, flat)
 
     # Outlines: an id change marks both of its sides; silhouettes (against the
@@ -261,6 +298,24 @@ class CodeRenderer:
         self._material = pyrender.MetallicRoughnessMaterial(
             baseColorFactor=[1.0, 1.0, 1.0, 1.0], doubleSided=True, alphaMode="OPAQUE"
         )
+        self._resident = None  # a Mesh of zero-area primitives holding textures, in every scene
+
+    def keep_resident(self, material) -> None:
+        """Keep ``material``'s textures on the GPU between renders (the last material
+        given; one head per chunk): pyrender deletes a texture no scene uses, so every
+        scene gets a zero-area (never drawn) triangle with it, the same Mesh each time,
+        or a big face texture would be uploaded (and mipmapped) again per drawing."""
+        pr = self._pyrender
+        if self._resident is not None and any(p.material is material for p in self._resident.primitives):
+            return
+        prim = pr.Primitive(
+            positions=np.zeros((3, 3), dtype=np.float32),
+            texcoord_0=np.zeros((3, 2), dtype=np.float32),
+            indices=np.array([[0, 1, 2]], dtype=np.int32),
+            material=material,
+            mode=pr.GLTF.TRIANGLES,
+        )
+        self._resident = pr.Mesh([prim])  # one at a time: a chunk has one head
 
     def render(
         self,
@@ -277,12 +332,19 @@ class CodeRenderer:
         returns code (rows, cols, 3) uint8 and depth (rows, cols) float32 (0: nothing)
         """
         pr = self._pyrender
-        r0, c0, rows, cols = win
-        scene = pr.Scene(bg_color=[0.0, 0.0, 0.0, 0.0], ambient_light=[0.0, 0.0, 0.0])
         prim = pr.Primitive(
             positions=positions, color_0=colours, indices=faces, material=self._material, mode=pr.GLTF.TRIANGLES
         )
+        return self._draw(prim, camera, win)
+
+    def _draw(self, prim, camera: Camera, win: tuple[int, int, int, int]) -> tuple[np.ndarray, np.ndarray]:
+        """Render one primitive FLAT into the window: (rows, cols, 3) uint8, (rows, cols) float32."""
+        pr = self._pyrender
+        r0, c0, rows, cols = win
+        scene = pr.Scene(bg_color=[0.0, 0.0, 0.0, 0.0], ambient_light=[0.0, 0.0, 0.0])
         scene.add(pr.Mesh([prim]))
+        if self._resident is not None:  # the same Mesh every time: pyrender keeps it bound
+            scene.add(self._resident)
         # The full frame's pinhole, its principal point shifted into the window: the
         # window's pixels are exactly the frame's pixels there.
         # pyrender's IntrinsicsCamera takes cy from the top (v down) like Camera.project.
@@ -295,7 +357,70 @@ class CodeRenderer:
         code, depth = self._r.render(scene, flags=pr.RenderFlags.FLAT)
         return code, depth
 
+    def render_head_colour(
+        self,
+        positions: np.ndarray,
+        faces: np.ndarray,
+        camera: Camera,
+        win: tuple[int, int, int, int],
+        paint: HeadPaint,
+    ) -> np.ndarray:
+        """The head alone, drawn FLAT in its own colours, in the window ``win``.
+
+        positions (N, 3) float32 world head vertices (one per face corner, the order of
+        ``paint``'s uv / colours), faces (F, 3) int32 into them; returns (rows, cols, 3)
+        uint8 sRGB: where the code render shows the head this is the visible head
+        surface's colour (the head occludes itself the same way in both passes)
+        """
+        pr = self._pyrender
+        if paint.texture is not None:
+            self.keep_resident(paint.material(pr))
+            prim = pr.Primitive(
+                positions=positions,
+                texcoord_0=paint.uv,
+                indices=faces,
+                material=paint.material(pr),
+                mode=pr.GLTF.TRIANGLES,
+            )
+        else:
+            prim = pr.Primitive(
+                positions=positions,
+                color_0=paint.colours,
+                indices=faces,
+                material=self._material,
+                mode=pr.GLTF.TRIANGLES,
+            )
+        colour, _ = self._draw(prim, camera, win)
+        return colour
+
     def close(self) -> None:
         if self._r is not None:
             self._r.delete()
             self._r = None
+
+
+class HeadPaint:
+    """A head's own colours, one per face corner, for ``CodeRenderer.render_head_colour``.
+
+    uv: (N, 2) float32 (u right, v up) and texture: (H, W, 3) uint8 sRGB (row 0 at the
+    top), or colours: (N, 4) float32 RGBA in [0, 1] (vertex colours). The pyrender
+    texture is made once per instance, so a chunk of drawings uploads it once per
+    drawing at most (pyrender drops textures a scene no longer uses).
+    """
+
+    def __init__(self, uv=None, texture=None, colours=None):
+        self.uv = None if uv is None else np.ascontiguousarray(uv, dtype=np.float32)
+        self.texture = texture
+        self.colours = None if colours is None else np.ascontiguousarray(colours, dtype=np.float32)
+        self._material = None
+
+    def material(self, pr):
+        if self._material is None:
+            rgba = np.empty(self.texture.shape[:2] + (4,), dtype=np.uint8)  # RGBA: rows 4-byte aligned
+            rgba[..., :3] = self.texture[..., :3]
+            rgba[..., 3] = 255
+            tex = pr.Texture(source=rgba, source_channels="RGBA", sampler=pr.Sampler())
+            self._material = pr.MetallicRoughnessMaterial(
+                baseColorFactor=[1.0, 1.0, 1.0, 1.0], baseColorTexture=tex, doubleSided=True, alphaMode="OPAQUE"
+            )
+        return self._material

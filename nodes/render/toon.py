@@ -1,8 +1,10 @@
 """The ``render.toon`` node: cel-shaded frames of the head and the locks through pyrender.
 
-It owns the node's parameters, the scene it builds per drawing (lock and head
-vertices with their code colours) and the chunking of drawings into tasks; the
-shading is ``_toon``'s and the camera the project's one pinhole ``Camera``.
+It owns the node's parameters (the per-group hair palettes' validation included),
+the scene it builds per drawing (lock and head vertices with their code colours, and
+the head's own colours, texture or vertex colours, one per face corner) and the
+chunking of drawings into tasks; the shading is ``_toon``'s and the camera the
+project's one pinhole ``Camera``.
 """
 
 from __future__ import annotations
@@ -20,6 +22,7 @@ from ._toon import (
     HEAD_ID,
     SCALP_ID,
     CodeRenderer,
+    HeadPaint,
     ToonStyle,
     code_colours,
     line_radii,
@@ -45,6 +48,87 @@ def _head_normals(head: HeadMesh) -> np.ndarray:
     return n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-20)
 
 
+_GROUP_FIELDS = ("hair_color", "hair_shadow", "hair_highlight")
+
+
+def _group_colours(entries, groups: tuple, style_hair: tuple) -> np.ndarray | None:
+    """The ``group_colors`` param -> (K, 3, 3) float64 lit / shadow / highlight RGB per
+    lock (the node-wide colours where no entry names the lock's group, or an entry
+    leaves a field out), or None when there are no entries.
+
+    entries: list of {"group": str, and any of "hair_color", "hair_shadow",
+        "hair_highlight": [r, g, b] in [0, 1]}; groups: the Animation's K group names;
+    style_hair: the node-wide (hair, hair_shadow, hair_highlight) colours
+    """
+    if not entries:
+        return None
+    known = sorted(set(groups))
+    base = np.asarray(style_hair, dtype=np.float64)  # (3, 3)
+    by_group: dict[str, np.ndarray] = {}
+    for i, e in enumerate(entries):
+        where = f"group_colors[{i}]"
+        if not isinstance(e, dict):
+            raise NodeInputError(
+                f"{where}: expected an object {{'group': ..., 'hair_color': [r, g, b], ...}}, got {e!r}"
+            )
+        g = e.get("group")
+        if not isinstance(g, str) or not g:
+            raise NodeInputError(f"{where}: 'group' must be a group name (one of {known}), got {g!r}")
+        where = f"group_colors[{i}] ({g!r})"
+        extra = sorted(set(e) - {"group", *_GROUP_FIELDS})
+        if extra:
+            raise NodeInputError(f"{where}: unknown field(s) {extra}; expected 'group' and {list(_GROUP_FIELDS)}")
+        if g in by_group:
+            raise NodeInputError(f"{where}: the group {g!r} is given twice")
+        if g not in known:
+            raise NodeInputError(f"{where}: the animation has no lock in group {g!r} (its groups: {known})")
+        colours = base.copy()
+        for j, field in enumerate(_GROUP_FIELDS):
+            if field not in e:
+                continue
+            c = e[field]
+            ok = (
+                isinstance(c, (list, tuple))
+                and len(c) == 3
+                and all(isinstance(x, (int, float)) and not isinstance(x, bool) and 0.0 <= x <= 1.0 for x in c)
+            )
+            if not ok:
+                raise NodeInputError(f"{where}: '{field}' must be [r, g, b] with each in 0..1, got {c!r}")
+            colours[j] = c
+        by_group[g] = colours
+    return np.stack([by_group.get(g, base) for g in groups])
+
+
+def _head_paint(head: HeadMesh, faces: np.ndarray) -> dict | None:
+    """The head's own colours per face corner, for ``HeadPaint``, or None (flat skin).
+
+    faces: (F, 3) int64; returns {"uv": (3F, 2) float32, "texture": (H, W, 3) uint8}
+    when the head has a texture, else {"colours": (3F, 4) float32 RGBA} when it has
+    vertex colours
+    """
+    n_v = len(head.vertices)
+    if head.texture is not None:
+        tex = np.asarray(head.texture)
+        if tex.ndim != 3 or tex.shape[2] not in (3, 4) or tex.dtype != np.uint8 or min(tex.shape[:2]) < 1:
+            raise NodeInputError(f"head {head.name!r}: texture must be (H, W, 3) uint8, got {tex.shape} {tex.dtype}")
+        if head.uv is None:
+            raise NodeInputError(f"head {head.name!r}: has a texture but no uv to map it with")
+        uv = np.asarray(head.uv, dtype=np.float32)
+        if uv.shape != (n_v, 2) or not np.isfinite(uv).all():
+            raise NodeInputError(f"head {head.name!r}: uv must be ({n_v}, 2) finite, got {uv.shape}")
+        return {"uv": uv[faces].reshape(-1, 2), "texture": np.ascontiguousarray(tex[..., :3])}
+    if head.vertex_colors is not None:
+        vc = np.asarray(head.vertex_colors)
+        if vc.shape != (n_v, 3) or not np.issubdtype(vc.dtype, np.integer):
+            raise NodeInputError(
+                f"head {head.name!r}: vertex_colors must be ({n_v}, 3) uint8, got {vc.shape} {vc.dtype}"
+            )
+        rgba = np.ones((n_v, 4), dtype=np.float32)
+        rgba[:, :3] = np.clip(vc, 0, 255) / 255.0
+        return {"colours": rgba[faces].reshape(-1, 4)}
+    return None
+
+
 def _load_background(path: str, width: int, height: int, ctx) -> np.ndarray:
     """(height, width, 3) uint8 from an image file, resized to fill the frame."""
     import imageio.v3 as iio
@@ -65,7 +149,7 @@ def _load_background(path: str, width: int, height: int, ctx) -> np.ndarray:
     return np.asarray(pil, dtype=np.uint8)
 
 
-@node("render.toon", version=1, category="Render")
+@node("render.toon", version=2, category="Render")
 class Toon:
     """Cel-shade the shot: flat tone bands, a hair highlight band, black outlines.
 
@@ -74,9 +158,13 @@ class Toon:
     object by thresholds on N.L from the light, locks an optional crisp highlight
     band, and outlines are drawn on silhouettes, between locks and where a lock folds
     over itself. Rendered at ``supersample`` x the size and box-filtered down
-    (anti-aliasing). The camera is the Animation's per-frame camera (vertical field of
-    view kept; the aspect is this node's width / height). Each distinct drawing is
-    rendered once and held frames reuse it.
+    (anti-aliasing). A head with its own colours (a texture with uv, or vertex
+    colours) keeps them: the bands multiply them (lit: the colour; shadow: times
+    skin_shadow / skin per channel; deep: that times 0.72) instead of painting flat
+    skin. ``group_colors`` gives the locks of a group their own palette. The camera
+    is the Animation's per-frame camera (vertical field of view kept; the aspect is
+    this node's width / height). Each distinct drawing is rendered once and held
+    frames reuse it.
     """
 
     meshes = In(ThicknessMeshes, doc="the lock meshes from render.thickness")
@@ -95,8 +183,14 @@ class Toon:
     hair_color = _colour("hair, lit", [0.55, 0.33, 0.22])
     hair_shadow = _colour("hair, in shadow", [0.35, 0.19, 0.15])
     hair_highlight = _colour("hair highlight band", [0.86, 0.64, 0.47])
-    skin_color = _colour("head, lit", [1.0, 0.88, 0.78])
-    skin_shadow = _colour("head, in shadow", [0.92, 0.68, 0.6])
+    group_colors = Param(
+        [],
+        kind="list",
+        doc='per-group hair palettes: [{"group": "bangs", "hair_color": [r, g, b], "hair_shadow": [...], '
+        '"hair_highlight": [...]}, ...]; a field left out keeps the node-wide colour',
+    )
+    skin_color = _colour("head, lit (a textured or vertex-coloured head: its own colour)", [1.0, 0.88, 0.78])
+    skin_shadow = _colour("head, in shadow (a coloured head: its colour times skin_shadow / skin)", [0.92, 0.68, 0.6])
     outline_color = _colour("outlines", [0.0, 0.0, 0.0])
     outline_width = Param(
         2.0, min=0.0, max=20.0, unit="px", doc="lines between locks and on folds (pixels at 720 lines, scaled)"
@@ -151,7 +245,11 @@ class Toon:
             silhouette_width=p["silhouette_width"],
             depth_edge=p["depth_edge"],
         )
-        pal = palette(style, k_n)
+        groups = tuple(animation.groups)
+        if p["group_colors"] and len(groups) != k_n:
+            raise NodeInputError(f"group_colors: animation.groups has {len(groups)} names for {k_n} locks")
+        lock_colours = _group_colours(p["group_colors"], groups, (style.hair, style.hair_shadow, style.hair_highlight))
+        pal = palette(style, k_n, lock_colours)
         if p["background_image"]:
             bg = _load_background(p["background_image"], w, h, ctx)
         else:
@@ -168,6 +266,7 @@ class Toon:
             hn = _head_normals(head)
             hf = np.asarray(head.faces, dtype=np.int64)
             head_ids = np.full(len(hf), HEAD_ID)
+            paint = _head_paint(head, hf)
             if p["scalp_radius"] > 0:
                 pose0 = np.asarray(animation.head_pose[0], dtype=np.float64)
                 roots = (np.asarray(animation.points[0, :, 0], dtype=np.float64) - pose0[:3, 3]) @ pose0[:3, :3]
@@ -178,6 +277,7 @@ class Toon:
             all_faces = np.concatenate([lock_faces, hf]).astype(np.int32)
         else:
             all_faces = lock_faces.astype(np.int32)
+            paint = None
 
         uniq, frame_image = np.unique(drawing, return_inverse=True)
         for d in uniq:  # refuse a camera looking nowhere here, not inside a worker
@@ -185,8 +285,10 @@ class Toon:
                 cams.camera(int(d), w * s, h * s).basis(where=f"the camera at frame {int(d)}")
             except CameraError as e:
                 raise NodeInputError(str(e)) from None
-        check_memory(  # the frames, and one supersampled pass's buffers
-            len(uniq) * h * w * 3 + (w * s) * (h * s) * 64,
+        check_memory(  # the frames, one supersampled pass's buffers, the head's texture
+            len(uniq) * h * w * 3
+            + (w * s) * (h * s) * 64
+            + (0 if paint is None or "texture" not in paint else paint["texture"].size * 3),
             f"{len(uniq)} drawings of {w}x{h}",
             "render fewer frames or smaller",
         )
@@ -203,6 +305,7 @@ class Toon:
             "head_vertices": hv if head is not None else None,
             "head_normals": hn if head is not None else None,
             "head_ids": head_ids if head is not None else None,
+            "head_paint": paint,
         }
         step = int(p["chunk_frames"])
         jobs = [
@@ -231,11 +334,14 @@ def render_chunk(job: dict) -> np.ndarray:
 
     job: vertices, normals (N, K, V, 3); cam_positions, cam_targets, cam_ups (N, 3);
         fov_deg (N,); head_pose (N, 4, 4); and the shot's width, height, supersample,
-        style, palette, background, sides, faces, lock_ids, head_vertices, head_normals
+        style, palette, background, sides, faces, lock_ids, head_vertices, head_normals,
+        head_ids, head_paint (None, or ``HeadPaint``'s arguments: the head's own colours
+        per face corner)
     returns: (N, height, width, 3) uint8, the same pixels whichever process renders them
     """
     w, h, s, style = job["width"], job["height"], job["supersample"], job["style"]
     hv, hn = job["head_vertices"], job["head_normals"]
+    paint = HeadPaint(**job["head_paint"]) if job.get("head_paint") and hv is not None else None
     n = len(job["fov_deg"])
     images = np.empty((n, h, w, 3), dtype=np.uint8)
     light = np.asarray(style.light, dtype=np.float64)
@@ -269,7 +375,11 @@ def render_chunk(job: dict) -> np.ndarray:
                 images[i] = job["background"]
                 continue
             code, depth = renderer.render(pos, np.concatenate(codes), job["faces"], camera, win)
-            images[i] = shade(code, depth, win[:2], job["palette"], style, job["background"], s)
+            head_colour = None
+            if paint is not None and (code[..., 2] == HEAD_ID).any():
+                head_faces = np.arange(len(hv), dtype=np.int32).reshape(-1, 3)  # one vertex per corner
+                head_colour = renderer.render_head_colour(pos[-len(hv) :], head_faces, camera, win, paint)
+            images[i] = shade(code, depth, win[:2], job["palette"], style, job["background"], s, head_colour)
     finally:
         renderer.close()
     return images

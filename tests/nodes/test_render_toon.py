@@ -9,6 +9,7 @@ import pytest
 os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
 
 from hairgraph import EvalContext, NodeInputError  # noqa: E402
+from hairgraph.types import HeadMesh  # noqa: E402
 from hairgraph.types.render import Frames  # noqa: E402
 from hairgraph_nodes.render._demo import demo_animation, demo_model  # noqa: E402
 from hairgraph_nodes.render.thickness import Thickness  # noqa: E402
@@ -159,3 +160,221 @@ def test_a_shot_beyond_the_machine_is_refused_with_an_estimate(scene, monkeypatc
     monkeypatch.setattr(hairgraph.limits, "available_memory", lambda: 64 << 20)  # a 64 MiB machine
     with pytest.raises(NodeInputError, match="GiB"):
         render(scene, width=4096, height=4096)
+
+
+# --- the head's own colours (texture / vertex colours) and per-group hair palettes ---
+
+
+def _subset(scene, keep):
+    """The scene with only the locks ``keep`` (indices), and its head."""
+    head, anim, meshes = scene
+    keep = list(keep)
+    a = dataclasses.replace(
+        anim,
+        points=anim.points[:, keep],
+        boundary=anim.boundary[:, keep],
+        lock_ids=tuple(anim.lock_ids[k] for k in keep),
+        groups=tuple(anim.groups[k] for k in keep),
+        thickness=anim.thickness[keep],
+    )
+    m = dataclasses.replace(
+        meshes,
+        vertices=meshes.vertices[:, keep],
+        normals=meshes.normals[:, keep],
+        lock_ids=a.lock_ids,
+        groups=a.groups,
+    )
+    return head, a, m
+
+
+def _sphere_head(**fields) -> HeadMesh:
+    """A 0.1 m icosphere at the origin, uv from a spherical projection: u = 0.5 at the
+    front (+z, toward the camera), u < 0.5 on the -x side (the image's left)."""
+    import trimesh
+
+    m = trimesh.creation.icosphere(subdivisions=4, radius=0.1)
+    v = np.asarray(m.vertices, dtype=np.float64)
+    n = v / np.linalg.norm(v, axis=1, keepdims=True)
+    u = np.arctan2(n[:, 0], n[:, 2]) / (2 * np.pi) + 0.5
+    vv = np.arcsin(np.clip(n[:, 1], -1, 1)) / np.pi + 0.5
+    uv = np.stack([u, vv], axis=1).astype(np.float32)
+    fields = {"uv": uv, **fields}
+    return HeadMesh(vertices=v, faces=np.asarray(m.faces, dtype=np.int64), name="sphere", **fields)
+
+
+RED, BLUE = np.array([255, 0, 0], dtype=np.uint8), np.array([0, 0, 255], dtype=np.uint8)
+
+
+def _half_texture():
+    tex = np.empty((64, 128, 3), dtype=np.uint8)
+    tex[:, :64] = RED  # u < 0.5
+    tex[:, 64:] = BLUE
+    return tex
+
+
+@pytest.fixture(scope="module")
+def back_scene(scene):
+    """A few back locks only, so the sphere's face is in full view."""
+    _, anim, _ = scene
+    back = [k for k, g in enumerate(anim.groups) if g == "back"][:3]
+    return _subset(scene, back)
+
+
+def render_head(back_scene, head, **params):
+    _, anim, meshes = back_scene
+    p = {**NT.default_params(), "width": W, "height": H, "scalp_radius": 0.0, **params}
+    return Toon().compute(meshes, anim, head, ctx=EvalContext("toon"), **p)["frames"].images[0]
+
+
+def _tone_ratio():
+    return np.asarray(NT.params["skin_shadow"].default) / np.asarray(NT.params["skin_color"].default)
+
+
+def _check_banded_halves(plain, img, where_mask=None):
+    """Where the flat-skin render is lit skin, ``img`` is pure red or blue; where it is
+    skin shadow, red or blue times the tone; red on the left of the head, blue right."""
+    lit = (plain == rgb(NT.params["skin_color"].default)).all(-1)
+    shd = (plain == rgb(NT.params["skin_shadow"].default)).all(-1)
+    assert lit.sum() > 500 and shd.sum() > 500, (lit.sum(), shd.sum())
+    r = _tone_ratio()
+    red_s, blue_s = np.round(RED * r).astype(int), np.round(BLUE * r).astype(int)
+
+    def near(mask, c):
+        return mask & (np.abs(img.astype(int) - c).max(-1) <= 1)
+
+    red_l, blue_l = near(lit, RED.astype(int)), near(lit, BLUE.astype(int))
+    red_d, blue_d = near(shd, red_s), near(shd, blue_s)
+    assert (red_l | blue_l)[lit].mean() > 0.93 and (red_d | blue_d)[shd].mean() > 0.93
+    for m in (red_l, blue_l, red_d, blue_d):  # both colours, each in both bands
+        assert m.sum() > 100, [x.sum() for x in (red_l, blue_l, red_d, blue_d)]
+    cols = np.flatnonzero((lit | shd).any(axis=0))
+    mid = 0.5 * (cols[0] + cols[-1])
+    xs = np.arange(img.shape[1])[None, :]
+    for m, left in ((red_l, True), (red_d, True), (blue_l, False), (blue_d, False)):
+        side = (xs < mid) if left else (xs > mid)
+        assert (m & side).sum() / m.sum() > 0.97
+    # the shadow band is darker than the lit band, by the skin's tone ratio
+    assert img[blue_d][:, 2].mean() < img[blue_l][:, 2].mean() - 40
+    assert abs(img[red_d][:, 0].mean() - 255 * r[0]) < 1.5
+
+
+def test_a_textured_head_shows_its_texture_under_the_bands(back_scene):
+    plain = render_head(back_scene, _sphere_head(), supersample=1)
+    img = render_head(back_scene, _sphere_head(texture=_half_texture()), supersample=1)
+    _check_banded_halves(plain, img)
+    # anti-aliased (the default) as well: both colours, on their sides
+    aa = render_head(back_scene, _sphere_head(texture=_half_texture()))
+    red = (aa[..., 0] > 200) & (aa[..., 2] < 40)
+    blue = (aa[..., 2] > 180) & (aa[..., 0] < 40)
+    assert red.sum() > 500 and blue.sum() > 500
+    assert np.flatnonzero(red.any(0)).mean() < np.flatnonzero(blue.any(0)).mean()
+
+
+def test_vertex_colours_likewise(back_scene):
+    head = _sphere_head()
+    vc = np.where((head.vertices[:, 0] < 0)[:, None], RED, BLUE).astype(np.uint8)
+    plain = render_head(back_scene, head, supersample=1)
+    img = render_head(back_scene, dataclasses.replace(head, vertex_colors=vc), supersample=1)
+    _check_banded_halves(plain, img)
+
+
+def test_three_bands_darken_a_coloured_head_further(back_scene):
+    tex = _sphere_head(texture=_half_texture())
+    p = {"bands": 3, "supersample": 1, "light": [0.9, 0.3, 0.3]}
+    plain = render_head(back_scene, _sphere_head(), **p)
+    img = render_head(back_scene, tex, **p)
+    deep = (plain == rgb(np.asarray(NT.params["skin_shadow"].default) * 0.72)).all(-1)
+    assert deep.sum() > 200
+    want = np.round(RED * _tone_ratio() * 0.72)
+    assert (np.abs(img[deep].astype(int) - want).max(-1) <= 1).mean() > 0.9
+
+
+def test_a_skin_coloured_texture_looks_like_the_flat_skin(back_scene):
+    skin = np.empty((8, 8, 3), dtype=np.uint8)
+    skin[:] = rgb(NT.params["skin_color"].default)
+    for ss in (1, 2):
+        plain = render_head(back_scene, _sphere_head(), supersample=ss).astype(int)
+        img = render_head(back_scene, _sphere_head(texture=skin), supersample=ss).astype(int)
+        assert np.abs(img - plain).max() <= 1
+
+
+def test_no_colours_render_exactly_as_before(scene, back_scene, default_frames):
+    # uv alone (no texture, no vertex colours) changes nothing
+    assert np.array_equal(render_head(back_scene, _sphere_head()), render_head(back_scene, _sphere_head(uv=None)))
+    # the built-in head without its colours: the flat skin tones, exactly the default look
+    head, anim, meshes = scene
+    bare = dataclasses.replace(head, uv=None, texture=None, vertex_colors=None)
+    p = {**NT.default_params(), "width": W, "height": H}
+    f = Toon().compute(meshes, anim, bare, ctx=EvalContext("toon"), **p)["frames"]
+    if head.texture is None and head.vertex_colors is None:
+        assert np.array_equal(f.images, default_frames.images)
+    img = render_head(back_scene, _sphere_head(), supersample=1)
+    skin = np.stack([rgb(NT.params[n].default) for n in ("skin_color", "skin_shadow", "outline_color", "background")])
+    head_px = ~(img == rgb(NT.params["background"].default)).all(-1)
+    assert (img[head_px][:, None] == skin[None]).all(-1).any(-1).mean() > 0.95
+
+
+def test_a_textured_head_renders_alike_in_any_chunking(back_scene):
+    # the texture stays on the GPU across a chunk's drawings and is made anew per chunk
+    _, anim, meshes = back_scene
+    head = _sphere_head(texture=_half_texture())
+    p = {**NT.default_params(), "width": W, "height": H, "scalp_radius": 0.0}
+    one = Toon().compute(meshes, anim, head, ctx=EvalContext("toon"), **p)["frames"].images
+    each = Toon().compute(meshes, anim, head, ctx=EvalContext("toon"), **{**p, "chunk_frames": 1})["frames"].images
+    assert one.shape[0] == 2 and np.array_equal(one, each)
+    assert np.array_equal(one[0], render_head(back_scene, head))
+
+
+def test_a_textured_head_is_refused_without_uv(back_scene):
+    _, anim, meshes = back_scene
+    bad = dataclasses.replace(_sphere_head(texture=_half_texture()), uv=None)
+    with pytest.raises(NodeInputError, match="uv"):
+        Toon().compute(meshes, anim, bad, **NT.default_params())
+
+
+GREEN = {"hair_color": [0.1, 0.7, 0.2], "hair_shadow": [0.05, 0.4, 0.1], "hair_highlight": [0.6, 1.0, 0.6]}
+
+
+def test_group_palette_colours_its_locks_only(scene):
+    _, anim, _ = scene
+    bangs = [k for k, g in enumerate(anim.groups) if g == "bangs"]
+    others = [k for k, g in enumerate(anim.groups) if g != "bangs"]
+    assert bangs and others
+    flat = {"with_head": False, "supersample": 1, "outline_width": 0.0, "silhouette_width": 0.0}
+    img = render(scene, group_colors=[{"group": "bangs", **GREEN}], **flat).images[0]
+    green = np.stack([rgb(GREEN[n]) for n in ("hair_color", "hair_shadow", "hair_highlight")])
+    brown = np.stack([rgb(NT.params[n].default) for n in ("hair_color", "hair_shadow", "hair_highlight")])
+    is_green = (img[:, :, None] == green[None, None]).all(-1).any(-1)
+    is_brown = (img[:, :, None] == brown[None, None]).all(-1).any(-1)
+    assert is_green.sum() > 300 and is_brown.sum() > 300
+    bg = rgb(NT.params["background"].default)
+    bangs_only = render(_subset(scene, bangs), group_colors=[{"group": "bangs", **GREEN}], **flat).images[0]
+    others_only = render(_subset(scene, others), **flat).images[0]
+    assert not (is_green & (bangs_only == bg).all(-1)).any()  # green only where a bangs lock is
+    assert not (is_brown & (others_only == bg).all(-1)).any()  # the default only where the others are
+    green_ink = np.concatenate([green, rgb(NT.params["outline_color"].default)[None]])  # thin fold lines stay
+    assert (bangs_only[(bangs_only != bg).any(-1)][:, None] == green_ink[None]).all(-1).any(-1).all()
+    # a field left out keeps the node-wide colour
+    part = render(scene, group_colors=[{"group": "bangs", "hair_color": GREEN["hair_color"]}], **flat).images[0]
+    assert (part == rgb(GREEN["hair_color"])).all(-1).sum() > 100
+    assert not (part == rgb(GREEN["hair_shadow"])).all(-1).any()
+    # the default (no entries) is the single palette
+    assert np.array_equal(render(scene, group_colors=[], **flat).images[0], render(scene, **flat).images[0])
+
+
+@pytest.mark.parametrize(
+    "entries, match",
+    [
+        (["bangs"], r"group_colors\[0\]: expected an object"),
+        ([{"hair_color": [1, 0, 0]}], r"group_colors\[0\]: 'group'"),
+        ([{"group": "bangs", "hair_colour": [1, 0, 0]}], r"group_colors\[0\] \('bangs'\): unknown field.*hair_colour"),
+        ([{"group": "bangs", "hair_shadow": [1, 0]}], r"group_colors\[0\] \('bangs'\): 'hair_shadow'"),
+        ([{"group": "bangs", "hair_highlight": [1, 2, 0]}], r"'hair_highlight' must be \[r, g, b\]"),
+        ([{"group": "bangs"}, {"group": "bangs"}], r"group_colors\[1\] \('bangs'\): .*twice"),
+        ([{"group": "bang", **GREEN}], r"group_colors\[0\] \('bang'\): .*no lock in group"),
+    ],
+)
+def test_group_palette_refuses_bad_entries(scene, entries, match):
+    head, anim, meshes = scene
+    with pytest.raises(NodeInputError, match=match):
+        Toon().compute(meshes, anim, head, **{**NT.default_params(), "group_colors": entries})
