@@ -21,6 +21,7 @@ from __future__ import annotations
 import numpy as np
 
 from hairgraph.types import Camera, Colliders
+from hairgraph.types.sketch import segment_angles, wrap_angle
 
 from ..camera._pinhole import basis, focal_pixels, project
 from ..match._project import resample_equal_arc
@@ -345,6 +346,7 @@ def fit_to_stroke(
 
 
 COLLISION_PX_PER_MM = 20.0  # weight of a clearance violation against a pixel of misfit
+ANGLE_PX_PER_RAD = 100.0  # weight of an Eq. 1 angle misfit against a pixel
 
 
 def polish(points: np.ndarray, target_uv: np.ndarray, cam: Camera, frame: HeadFrame, clear: np.ndarray):
@@ -379,18 +381,22 @@ def polish(points: np.ndarray, target_uv: np.ndarray, cam: Camera, frame: HeadFr
         seg = rotate_by(d0, rv[..., :1] * e1 + rv[..., 1:] * e2) * length[..., None]
         return np.concatenate([root, root + np.cumsum(seg, axis=1)], axis=1)
 
-    def residual_rows(x):  # (B, 3L): the fit (2L) and the clearance violations (L), per lock
+    def residual_rows(x):  # (B, 4L): the fit (2L), angles (L) and clearance violations (L), per lock
         q = pose(x)
         uv, _ = project(q, cam)
-        fit = (resample_equal_arc(uv) - target_uv)[:, 1:].reshape(B, 2 * L)
+        eq = resample_equal_arc(uv)
+        fit = (eq - target_uv)[:, 1:].reshape(B, 2 * L)
+        # Eq. 1 itself: angle misfits (a hundredth of a radian weighs as a pixel)
+        turn = wrap_angle(segment_angles(eq) - target_angles) * ANGLE_PX_PER_RAD
         if frame.colliders is None:
             hit = np.zeros((B, L))
         else:
             hit = np.maximum(clear - frame.distance(q), 0.0)[:, 1:] * (1000.0 * COLLISION_PX_PER_MM)
-        return np.concatenate([fit, hit], axis=1)
+        return np.concatenate([fit, turn, hit], axis=1)
 
     x0 = np.zeros(B * 2 * L)
-    sparsity = block_diag([np.ones((3 * L, 2 * L))] * B)  # locks are independent
+    target_angles = segment_angles(target_uv)
+    sparsity = block_diag([np.ones((4 * L, 2 * L))] * B)  # locks are independent
     sol = least_squares(
         lambda x: residual_rows(x).ravel(),
         x0,
