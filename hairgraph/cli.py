@@ -1,4 +1,4 @@
-"""The ``hairgraph`` command line: run, validate, nodes, editor, bench.
+"""The ``hairgraph`` command line: run, validate, nodes, locks, sketch-template, editor, bench.
 
 This module owns the contract of DESIGN.md: exit code 0 on success; 2 for bad input
 (an unreadable, invalid or unsafe file, a bad ``--set``), with one line on stderr naming
@@ -96,16 +96,8 @@ def _collect_report_sections(outputs: dict) -> dict:
 def cmd_run(args) -> int:
     from .cache import DiskCache, atomic_write_bytes
     from .evaluate import Evaluator
-    from .fileformat import load
 
-    g = load(args.file)
-    for expr in args.set or []:
-        ref, value = _parse_set(expr)
-        try:
-            g.set(ref, value)
-        except InputError as e:
-            raise InputError(f"--set {expr!r}: {e}") from None
-    g.validate()
+    g = _load_with_sets(args)
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise InputError("--out names a file, not a folder", file=str(out))
@@ -190,6 +182,56 @@ def cmd_nodes(args) -> int:
     return EXIT_OK
 
 
+def _load_with_sets(args):
+    """The graph file with its ``--set`` overrides applied, validated."""
+    from .fileformat import load
+
+    g = load(args.file)
+    for expr in args.set or []:
+        ref, value = _parse_set(expr)
+        try:
+            g.set(ref, value)
+        except InputError as e:
+            raise InputError(f"--set {expr!r}: {e}") from None
+    g.validate()
+    return g
+
+
+def _disk_cache(args):
+    from .cache import DiskCache
+
+    return None if args.no_cache else DiskCache(args.cache)
+
+
+def cmd_locks(args) -> int:
+    from .sketch_template import format_locks, graph_locks
+
+    g = _load_with_sets(args)
+    rows = graph_locks(g, disk=_disk_cache(args))
+    if args.json:
+        several = len({r["node"] for r in rows}) > 1
+        locks = [{"id": r["id"], "group": r["group"], **({"node": r["node"]} if several else {})} for r in rows]
+        print(json.dumps({"locks": locks}, indent=2))
+    else:
+        print(format_locks(rows))
+    return EXIT_OK
+
+
+def cmd_sketch_template(args) -> int:
+    from .sketch_template import write_sketch_template
+
+    if args.frame < 0:
+        raise InputError(f"--frame {args.frame} must be a shot frame number (0 or more)")
+    g = _load_with_sets(args)
+    t = write_sketch_template(g, args.frame, args.out, width=args.width, height=args.height, disk=_disk_cache(args))
+    if not args.quiet:
+        bg = "" if t.background is not None else " (no render.toon node: no background)"
+        sys.stderr.write(
+            f"hairgraph: wrote {args.out}: frame {t.frame}, {len(t.lock_ids)} locks, {t.width}x{t.height}{bg}\n"
+        )
+    return EXIT_OK
+
+
 def cmd_editor(args) -> int:
     try:
         from .editor import main as editor_main  # noqa: F401
@@ -236,6 +278,28 @@ def build_parser() -> argparse.ArgumentParser:
     n = sub.add_parser("nodes", help="list the registered node types")
     n.add_argument("--json", action="store_true")
     n.set_defaults(fn=cmd_nodes)
+
+    def graph_options(q):
+        q.add_argument("--set", action="append", metavar="NODE.PARAM=VALUE", help="override a parameter (JSON value)")
+        c = q.add_mutually_exclusive_group()
+        c.add_argument("--cache", metavar="DIR", default=None, help="disk cache folder (default: the user cache dir)")
+        c.add_argument("--no-cache", action="store_true", help="use no disk cache")
+
+    lk = sub.add_parser("locks", help="the lock ids and groups of a graph's hair model (for sketch files)")
+    lk.add_argument("file")
+    lk.add_argument("--json", action="store_true", help='{"locks": [{"id", "group"}]} on stdout')
+    graph_options(lk)
+    lk.set_defaults(fn=cmd_locks)
+
+    st = sub.add_parser("sketch-template", help="a frame of a graph as an SVG to draw a key sketch over")
+    st.add_argument("file")
+    st.add_argument("--frame", type=int, required=True, metavar="N", help="the shot frame (0-based)")
+    st.add_argument("--out", required=True, metavar="FILE.svg", help="the SVG to write")
+    st.add_argument("--width", type=int, default=None, metavar="W", help="pixels (default: the camera's)")
+    st.add_argument("--height", type=int, default=None, metavar="H", help="pixels (default: the camera's)")
+    st.add_argument("--quiet", action="store_true", help="no summary line on stderr")
+    graph_options(st)
+    st.set_defaults(fn=cmd_sketch_template)
 
     e = sub.add_parser("editor", help="the Qt node editor")
     e.add_argument("file", nargs="?")

@@ -140,3 +140,22 @@ def test_a_missing_sketch_file_in_a_real_graph_exits_2_naming_node_and_file(run_
     assert res.returncode == 2
     line = [ln for ln in res.stderr.splitlines() if "failed" in ln]
     assert len(line) == 1 and "'sketches'" in line[0] and "missing.sketch.json" in line[0]
+
+
+def test_locks_and_sketch_template_refuse_a_graph_without_the_nodes_they_need(run_cli, registry, tmp_path):
+    p = _graph_file(registry, tmp_path)
+    for args, words in [
+        (("locks", p), "no hair.build_strands node"),
+        (("locks", p, "--json"), "no hair.build_strands node"),
+        (("sketch-template", p, "--frame", "0", "--out", tmp_path / "t.svg"), "no timeline.transition node"),
+    ]:
+        res = run_cli(*args, "--no-cache")
+        assert res.returncode == 2, (args, res.stderr)
+        assert words in res.stderr and str(p) in res.stderr, res.stderr
+        assert len(res.stderr.strip().splitlines()) == 1, res.stderr
+    assert not (tmp_path / "t.svg").exists()
+
+
+def test_help_names_the_sketch_commands(run_cli):
+    res = run_cli("--help")
+    assert res.returncode == 0 and "locks" in res.stdout and "sketch-template" in res.stdout

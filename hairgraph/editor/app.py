@@ -165,6 +165,9 @@ class MainWindow(QMainWindow):
         self.a_save = A("&Save", self.file_save, QKeySequence.Save)
         self.a_save_as = A("Save &As…", self.file_save_as, QKeySequence.SaveAs)
         self.a_quit = A("&Quit", self.close, QKeySequence.Quit)
+        self.a_template = A(
+            "Sketch &Template…", lambda: self.sketch_template(), tip="the current frame as an SVG to draw a sketch over"
+        )
         self.a_undo = self.doc.undo.createUndoAction(self, "&Undo")
         self.a_undo.setShortcut(QKeySequence.Undo)
         self.a_redo = self.doc.undo.createRedoAction(self, "&Redo")
@@ -211,6 +214,8 @@ class MainWindow(QMainWindow):
         f.addSeparator()
         for a in (self.a_save, self.a_save_as):
             f.addAction(a)
+        f.addSeparator()
+        f.addAction(self.a_template)
         f.addSeparator()
         f.addAction(self.a_quit)
         e = mb.addMenu("&Edit")
@@ -883,6 +888,28 @@ class MainWindow(QMainWindow):
         self.sketch_tool = SketchTool(self)
         self.sketch_tool.show()
         return self.sketch_tool
+
+    def sketch_template(self, path=None, frame: int | None = None) -> str | None:
+        """Write the frame viewer's current frame as a sketch template SVG (asks where
+        unless ``path`` is given); returns the path, or None (cancelled or refused)."""
+        from hairgraph.sketch_template import write_sketch_template
+
+        frame = self.frame_viewer.slider.value() if frame is None else int(frame)
+        if path is None:
+            start = str(self._last_dir() / f"sketch_{frame:04d}.svg")
+            path, _ = QFileDialog.getSaveFileName(self, "Sketch Template", start, "SVG (*.svg)")
+            if not path:
+                return None
+        QApplication.setOverrideCursor(Qt.WaitCursor)
+        try:
+            write_sketch_template(self.graph.copy(), frame, path, memory=self.worker.memory, disk=self.worker.disk)
+        except HairgraphError as e:
+            self.show_message(f"sketch template: {e}")
+            return None
+        finally:
+            QApplication.restoreOverrideCursor()
+        self.show_message(f"wrote {path} (frame {frame}): draw over it, then add it to sketch.load's paths")
+        return str(path)
 
     # screenshots --------------------------------------------------------------------
     def screenshot(self, png: str, timeout_s: float = 300.0) -> bool:

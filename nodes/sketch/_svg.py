@@ -1,7 +1,8 @@
 """Reading locks from SVG: one ``<path>`` (or ``<polyline>``/``<line>``) per lock, its
 ``id`` naming the lock, drawn root to tip. Supports the path commands M/L/H/V/C/S/Q/T/Z
 (absolute and relative; curves sampled finely, arcs refused), a root ``viewBox`` scaled
-to the width/height, and translate/scale/matrix ``transform`` attributes on the element
+to the width/height (in px, or pt/pc/in/cm/mm at 96 px per inch, as Krita and Inkscape
+may write them), and translate/scale/matrix ``transform`` attributes on the element
 and its ancestor groups. The key frame and camera come from a JSON sidecar
 (``NAME.svg.json``) or from a ``<metadata id="hgsketch">`` element holding the same JSON.
 Documents with a DTD or entity declarations are refused before parsing.
@@ -51,6 +52,19 @@ def _matrix(transform: str) -> np.ndarray:
             raise SvgError(f"unsupported transform {name}({args})")
         m = m @ t
     return m
+
+
+#: CSS pixels per unit (96 per inch): what the root's width/height may be given in
+_UNIT_PX = {"": 1.0, "px": 1.0, "pt": 96.0 / 72.0, "pc": 16.0, "in": 96.0, "cm": 96.0 / 2.54, "mm": 96.0 / 25.4}
+
+
+def _length_px(value: str) -> float | None:
+    """A root ``width``/``height`` ("1280", "960pt", "338.7mm") in pixels; None for a
+    percentage or a unit it does not know (then the viewBox is taken as pixels)."""
+    m = re.match(rf"\s*({_NUM})\s*([a-zA-Z%]*)\s*$", value or "")
+    if not m or m.group(2).lower() not in _UNIT_PX:
+        return None
+    return float(m.group(1)) * _UNIT_PX[m.group(2).lower()]
 
 
 def parse_path(d: str) -> np.ndarray:
@@ -168,8 +182,8 @@ def _read_svg(text: str) -> tuple[dict, dict | None]:
         if len(nums) < 4 or not nums[2] > 0 or not nums[3] > 0:
             raise SvgError(f"viewBox {vb[:40]!r} needs four numbers with a positive width and height")
         x0, y0, vw, vh = nums[:4]
-        sw = float(re.findall(_NUM, w)[0]) / vw if w else 1.0
-        sh = float(re.findall(_NUM, h)[0]) / vh if h else 1.0
+        sw = _length_px(w) / vw if w and _length_px(w) else 1.0
+        sh = _length_px(h) / vh if h and _length_px(h) else 1.0
         top = np.array([[sw, 0, -x0 * sw], [0, sh, -y0 * sh], [0, 0, 1]])
     meta = None
     strands: dict[str, np.ndarray] = {}

@@ -6,7 +6,10 @@ the path's id naming the lock; frame and camera from a ``NAME.svg.json`` sidecar
 ``<metadata id="hgsketch">`` element). Every stroke is resampled by arc length to the
 hair model's L segments. A camera may instead come from ``camera.key`` nodes wired to
 ``cameras``: one key camera serves every sketch, several are looked up by frame, and
-they override the files' cameras. Errors name the file and the field: a lock id the
+they override the files' cameras (with a warning naming the file when its own camera
+differs). A stroke that starts more than ``root_warn_px`` from its lock's rest root,
+projected through the sketch's camera, is warned about too (drawn from the wrong end,
+or for another lock). Errors name the file and the field: a lock id the
 hair model does not have, a stroke of fewer than 2 points, a frame outside the shot, a
 camera looking nowhere, two sketches of one frame.
 """
@@ -130,6 +133,64 @@ def read_sketch_file(path: Path, label: str, *, have_cameras: bool) -> tuple[dic
     return hdr, strands
 
 
+def _projected_roots(model, cam) -> np.ndarray | None:
+    """(K, 2) float64 pixels: each lock's rest root (head space = world space at rest)
+    projected through ``cam``; None when the model has no rest shape or a root lies
+    behind the camera (no meaningful distance to warn about)."""
+    rest = getattr(model, "rest_points", None)
+    if rest is None:
+        return None
+    try:
+        uv, depth = cam.project(np.asarray(rest, np.float64)[:, 0])
+    except (CameraError, ValueError):
+        return None
+    return None if np.any(depth <= 0) else uv
+
+
+def _warn_far_root(poly: np.ndarray, root: np.ndarray, limit: float, lock: str, label: str, ctx) -> None:
+    """ctx.warn when the stroke's first point ((P, 2) float64 ``poly``) lies more than
+    ``limit`` pixels from the lock's projected root ((2,) float64)."""
+    d = float(np.linalg.norm(poly[0] - root))
+    if not d > limit:
+        return
+    hint = ""
+    if float(np.linalg.norm(poly[-1] - root)) <= limit:
+        hint = "; its last point is near the root: is it drawn tip to root?"
+    ctx.warn(
+        f"{label}: lock {lock!r}: the stroke starts {d:.1f} px from the lock's root at "
+        f"({root[0]:.1f}, {root[1]:.1f}) in the sketch's camera (root_warn_px {limit:g}){hint}"
+    )
+
+
+def _same_camera(a, b) -> bool:
+    try:
+        ba, bb = a.basis(), b.basis()
+    except CameraError:
+        return False
+    return bool(
+        np.allclose(np.asarray(a.position, np.float64), np.asarray(b.position, np.float64), atol=1e-6)
+        and np.allclose(ba, bb, atol=1e-6)
+        and abs(float(a.fov_deg) - float(b.fov_deg)) < 1e-6
+        and (a.width, a.height) == (b.width, b.height)
+    )
+
+
+def _warn_camera_override(hdr: dict, wired, label: str, ctx) -> None:
+    """ctx.warn when the file's own camera differs from the wired key camera that wins."""
+    try:
+        own = _camera_from(hdr["camera"], hdr["width"], hdr["height"], label)
+    except NodeInputError:
+        own = None
+    if own is not None and _same_camera(own, wired):
+        return
+    what = "its own camera" if own is not None else "its own (unusable) camera"
+    ctx.warn(
+        f"{label}: the wired camera.key camera (at {np.asarray(wired.position).round(4).tolist()}, "
+        f"fov {float(wired.fov_deg):g}) overrides {what} (field 'camera'): the wired one wins; "
+        "disconnect 'cameras' to use the file's"
+    )
+
+
 @node("sketch.load", version=1, category="Sketch")
 class SketchLoad:
     """Key-frame sketches (sketch.json / SVG), checked and resampled to the model's segments.
@@ -143,6 +204,13 @@ class SketchLoad:
     cameras = In(KeyCameras, optional=True, doc="key cameras overriding the files' (one: for every sketch)")
     paths = Param([], kind="list", doc="sketch files (.sketch.json or .svg), relative to the graph file")
     frames = Param(120, min=1, max=100_000, doc="length of the shot: key frames must lie in 0..frames-1")
+    root_warn_px = Param(
+        25.0,
+        min=0.0,
+        max=100_000.0,
+        unit="px",
+        doc="warn when a stroke starts farther than this from its lock's projected rest root (0: never)",
+    )
     sketches = Out(Sketches, doc="M sketches sorted by key frame")
     keys = Out(KeyCameras, doc="the sketches' key cameras at their key frames")
 
@@ -158,7 +226,7 @@ class SketchLoad:
                     fp.append(None)
         return fp
 
-    def compute(self, model, cameras, *, paths, frames, ctx):
+    def compute(self, model, cameras, *, paths, frames, ctx, root_warn_px=25.0):
         if not paths:
             raise NodeInputError("paths: no sketch files given")
         if not all(isinstance(p, str) and p for p in paths):
@@ -178,8 +246,11 @@ class SketchLoad:
                 raise NodeInputError(f"{p}: frame {frame} is also sketched in {seen[frame]}")
             seen[frame] = p
             cam = self._camera(hdr, cameras, frame, p)
+            if cameras is not None and hdr["camera"] is not None:
+                _warn_camera_override(hdr, cam, p, ctx)
             if not strands:
                 raise NodeInputError(f"{p}: no strokes")
+            roots = _projected_roots(model, cam)
             ids, idx, pts, raw = [], [], [], []
             for lock, poly in strands.items():
                 if lock not in model.lock_ids:
@@ -193,6 +264,8 @@ class SketchLoad:
                     pts.append(resample_polyline(poly, L))
                 except ValueError:
                     raise NodeInputError(f"{p}: lock {lock!r}: fewer than 2 distinct points (zero length)") from None
+                if roots is not None and root_warn_px > 0:
+                    _warn_far_root(poly, roots[model.lock_index(lock)], root_warn_px, lock, p, ctx)
                 ids.append(lock)
                 idx.append(model.lock_index(lock))
                 raw.append(np.asarray(poly, np.float64))
