@@ -1,15 +1,18 @@
 """The ``hair.build_strands`` node: the paper's sparse hair model from a lock layout.
 
-This module owns turning the animator's layout (control points per lock, see
-``_layout``) into the ``HairModel`` every later stage reads: each centerline is a
-centripetal Catmull-Rom spline cut into L rigid links of exactly equal length, the
-root projected onto the head; the two boundary lines are sampled at the same
-normalised arc-length positions and stored as offsets in their link's frame; each
-link gets a parallel-transported frame (no flips), a mass, an inertia and a joint
-spring from the parameters. The model also carries the solids its locks stay outside
+This module owns turning the animator's layout (control points per lock: an hglayout
+JSON file, see ``_layout``, or hair curves from another tool, USD ``BasisCurves`` or OBJ
+polylines, see ``_layout_usd`` and ``_layout_obj``; a layout made for another head is
+retargeted by ``fit_to_head``, see ``_retarget``) into the ``HairModel`` every later
+stage reads: each centerline is a centripetal Catmull-Rom spline cut into L rigid
+links of exactly equal length, the root projected onto the head; the two boundary
+lines are sampled at the same normalised arc-length positions and stored as offsets in
+their link's frame; each link gets a parallel-transported frame (no flips), a mass, an
+inertia and a joint spring from the parameters. The model also carries the solids its locks stay outside
 of (the head's signed distance grid and the user's sphere and capsule colliders, see
 ``nodes/common/colliders``) and each point's clearance, so the simulation, the deform
-and the transition all keep hair out of the same head.
+and the transition all keep hair out of the same head. A layout whose locks cannot be
+placed is refused with one message listing every such lock and what to change.
 """
 
 from __future__ import annotations
@@ -220,7 +223,9 @@ class BuildStrands:
     control points, the root projected onto the head) becomes a chain of ``links``
     equal links with ball joints; its two boundary lines follow the links as offsets
     in the link frames. Masses, inertias, joint springs and damping come from the
-    parameters, the springs softening from root to tip.
+    parameters, the springs softening from root to tip. ``layout`` also reads hair
+    curves from USD (BasisCurves, as Blender and Houdini export hair) and OBJ polylines;
+    ``fit_to_head`` scales and moves a layout styled on another head onto this one.
     """
 
     head = In(HeadMesh, doc="the head the roots are projected onto")
@@ -324,8 +329,7 @@ class BuildStrands:
                 label,
                 head.name,
                 [(specs[i].id, f"'root' is {dist[i] * 1000:.1f} mm from the head surface") for i in far],
-                f"at most {root_tolerance * 1000:.1f} mm is allowed: set fit_to_head, "
-                f"or root_tolerance >= {need} mm",
+                f"at most {root_tolerance * 1000:.1f} mm is allowed: set fit_to_head, or root_tolerance >= {need} mm",
             )
         normals = smooth_normals_at(verts, faces, face, bary)
 

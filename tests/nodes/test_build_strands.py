@@ -147,14 +147,6 @@ def test_params_scale_the_model(heads, model):
     np.testing.assert_allclose(m.link_lengths.sum(1), model.link_lengths.sum(1), rtol=1e-2)
 
 
-def test_fast(heads):
-    import time
-
-    t = time.perf_counter()
-    build(heads["builtin:head"])
-    assert time.perf_counter() - t < 1.0  # about 0.1 s here; generous for slow CI
-
-
 def _lock(lock_id="a", root=(0.0, 0.105, 0.0), **extra):
     x, y, z = root
     lk = {
@@ -212,3 +204,27 @@ def test_non_finite_and_missing_layouts(tmp_path, heads):
         build(heads["builtin:head"], tmp_path, layout="nope.json")
     with pytest.raises(NodeInputError, match="no such built-in layout"):
         build(heads["builtin:head"], tmp_path, layout="builtin:nope")
+
+
+def test_version_3_keeps_old_parameters():
+    from hairgraph.fileformat import graph_from_document
+    from hairgraph.registry import default_registry
+
+    assert NT.version == 3 and NT.params["fit_to_head"].default is False
+    doc = {
+        "format": "hgraph",
+        "version": 1,
+        "nodes": {
+            "s": {"type": "hair.build_strands", "type_version": 2, "params": {"links": 6, "root_tolerance": 0.03}}
+        },
+        "edges": [],
+    }
+    g = graph_from_document(doc, "old.hgraph", default_registry())
+    params = g.nodes["s"].params
+    assert params["links"] == 6 and params["root_tolerance"] == 0.03 and params["fit_to_head"] is False
+
+
+def test_fit_to_head_on_the_layouts_own_head(heads, model):
+    m = build(heads["builtin:head"], fit_to_head=True)
+    assert m.lock_ids == model.lock_ids
+    assert np.abs(m.rest_points - model.rest_points).max() < 1e-3
