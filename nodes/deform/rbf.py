@@ -105,12 +105,13 @@ def deform_key(db: MotionDB, sketch, seq, frm, sketched, r: float, smoothing: fl
                 trouble.append(
                     (int(ks[b]), f"no 3D direction follows the stroke and stays {why}; the closest pose is used")
                 )
-            if alpha[b] < 0.99:
+            short = (1.0 - alpha[b]) * spacing[b].sum()  # px the tip falls short of the stroke's end
+            if short >= 1.0:
                 trouble.append(
                     (
                         int(ks[b]),
-                        f"the stroke is longer than the lock can look from this camera: its shape is "
-                        f"followed at {alpha[b] * 100:.0f}% of its length",
+                        f"the stroke is {short:.0f} px longer than the lock can look from this camera: its shape "
+                        f"is followed at {alpha[b] * 100:.0f}% of its length",
                     )
                 )
     if colliders is not None:

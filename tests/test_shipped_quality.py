@@ -1,0 +1,121 @@
+"""The shipped graphs' finished shots keep hair out of the head and land on their sketches.
+
+Measured as tools/quality_report.py measures them (tests/support/quality.py: the exact
+head mesh distance by libigl, Eq. 1's measure, the rendered key frames): on every
+frame, at most 0.1% of centerline points (past the first two) more than 1 mm inside the
+head; at every key frame each sketched lock within 1 px (mean) of its stroke with the
+root offset removed, an Eq. 1 error under 0.01 rad, and hair under at least 90% of the
+stroke's pixels (past its first fifth); segment lengths kept; every key frame shown
+after on_twos. A stroke that asks for the impossible (longer than the lock can look
+from the camera, or only reachable behind the head) is named in a deform.rbf warning;
+the fit rules are checked on every other stroke, and such strokes are counted so that
+a regression that turns good strokes into warned ones fails.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import importlib.util
+import json
+
+import numpy as np
+import pytest
+
+import hairgraph
+from hairgraph.evaluate import Evaluator
+from tests.conftest import ROOT
+from tests.support import quality as q
+
+spec = importlib.util.spec_from_file_location("quality_report", ROOT / "tools" / "quality_report.py")
+report = importlib.util.module_from_spec(spec)
+spec.loader.exec_module(report)
+
+# (graph, strokes deform.rbf may warn about): the shipped sketches that ask more than the
+# lock can do (see the closing note of issue 10 for which and why)
+GRAPHS = [("wind_demo", 3), ("head_turn", 7), ("second_character", 4)]
+
+
+def warned_locks(stats) -> set[tuple[int, str]]:
+    out = set()
+    for w in stats["deform"].warnings:
+        if w.startswith("key frame "):
+            frame = int(w.split()[2].rstrip(","))
+            out.add((frame, w.split("'")[1]))
+    return out
+
+
+@pytest.mark.parametrize("name, may_warn", GRAPHS, ids=[g for g, _ in GRAPHS])
+def test_shipped_graph_keeps_hair_outside_and_lands_on_its_sketches(name, may_warn):
+    g = hairgraph.load(ROOT / "graphs" / f"{name}.hgraph")
+    r = Evaluator(g).evaluate(
+        [
+            "transition.animation",
+            "twos.held",
+            "head.head",
+            "sketches.sketches",
+            "deform.units",
+            "sim.db",
+            "strands.model",
+        ]
+    )
+    assert r.ok, r.errors
+    ones, shown = r.outputs["transition"]["animation"], r.outputs["twos"]["held"]
+    head, sketches, units = r.outputs["head"]["head"], r.outputs["sketches"]["sketches"], r.outputs["deform"]["units"]
+    warned = warned_locks(r.stats)
+    assert len(warned) <= may_warn, sorted(warned)
+
+    for anim in (ones, shown):
+        assert q.inside_stats(anim, head)["inside_fraction"] <= 0.001
+
+    fit = q.sketch_fit(ones, sketches)
+    for row in fit["rows"]:
+        if (row["key_frame"], row["lock"]) in warned:
+            continue
+        assert row["px_root"] < 1.0, row
+        assert row["eq1"] < 0.01, row
+
+    # the hair-or-not colour test is for hair over flat skin: the painted face's dark eyes
+    # and brows would read as outline, so the coverage is measured on a plain head
+    plain = dataclasses.replace(head, uv=None, texture=None, vertex_colors=None)
+    images = report.render_key_frames(g, shown, plain, sketches.frames.tolist(), full=False)
+    hair, other = q.toon_palette(g.nodes["toon"].params)
+    for sk in sketches.sketches:
+        cov = q.stroke_coverage(images[int(sk.frame)], sk, hair, other)
+        for lock, frac in zip(cov["locks"], cov["per_stroke"]):
+            if (int(sk.frame), lock) not in warned:
+                assert frac >= 0.9, (sk.frame, lock, frac)
+
+    # lengths: the deform keeps its units' own (to 1e-6), the shot the model's (float32 output)
+    db, model = r.outputs["sim"]["db"], r.outputs["strands"]["model"]
+    K = units.points.shape[2]
+    src = np.asarray(db.points, np.float64)[
+        units.sequence[:, None, :], np.arange(db.frames_per_unit)[None, :, None], np.arange(K)
+    ]
+    seg = lambda p: np.linalg.norm(np.diff(np.asarray(p, np.float64), axis=-2), axis=-1)  # noqa: E731
+    assert np.abs(seg(units.points) / seg(src) - 1).max() < 1e-6
+    assert np.abs(seg(ones.points) / model.link_lengths - 1).max() < 2e-5
+
+    assert q.key_frames_shown(shown, sketches.frames.tolist())["shown"] == [True] * sketches.n_keys
+
+
+def test_per_lock_matching_keeps_roots_on_the_scalp_with_head_moves():
+    g = hairgraph.load(ROOT / "graphs" / "wind_demo.hgraph")
+    for k, v in json.loads((ROOT / "graphs" / "wind_demo.hgraph").read_text())["ui"]["test_overrides"].items():
+        if k.startswith(("impulses.", "sim.")):
+            g.set(k, v)
+    g.set("impulses.grid_kinds", ["wind", "head_move"])
+    g.set("find.mode", "per_lock")
+    r = Evaluator(g).evaluate(["transition.animation", "strands.model", "find.matches", "sim.db"])
+    assert r.ok, r.errors
+    anim, model, mt, db = (
+        r.outputs[n][p]
+        for n, p in (("transition", "animation"), ("strands", "model"), ("find", "matches"), ("sim", "db"))
+    )
+    moves = db.head_pose[mt.sequence].reshape(-1, 4, 4)
+    assert (
+        np.abs(moves[:, :3, 3]).max() > 1e-3 or np.abs(moves[:, :3, :3] - np.eye(3)).max() > 1e-3
+    )  # head moves matched
+    roots = (
+        np.einsum("tij,kj->tki", anim.head_pose[:, :3, :3], model.rest_points[:, 0]) + anim.head_pose[:, None, :3, 3]
+    )
+    assert np.abs(anim.points[:, :, 0] - roots).max() < 1e-5  # every root on the shot's scalp, every frame
