@@ -1,6 +1,6 @@
 """The ``hairgraph`` command line: run, validate, nodes, locks, sketch-template, editor, bench.
 
-This module owns the contract of DESIGN.md: exit code 0 on success; 2 for bad input
+This module owns the contract of docs/CONTRACTS.md: exit code 0 on success; 2 for bad input
 (an unreadable, invalid or unsafe file, a bad ``--set``), with one line on stderr naming
 the file, the node and the field and never a traceback; 1 when a node failed while
 computing, with its id and the reason. ``run`` writes ``DIR/report.json`` and shows

@@ -172,7 +172,7 @@ def bench_render(repeats: int) -> tuple[dict, dict, dict]:
 
 
 def run_pipeline_bench(repeats: int = 3) -> dict:
-    """DESIGN.md's benchmark object for ``hairgraph bench pipeline``."""
+    """docs/CONTRACTS.md's benchmark object for ``hairgraph bench pipeline``."""
     import hairgraph.bench
 
     results, ratios, info = {}, {}, {}

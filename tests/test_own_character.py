@@ -53,3 +53,38 @@ def test_own_head_through_wind_demo(tmp_path, ext):
     roots = np.asarray(model.rest_points[:, 0], np.float64)
     assert np.abs(q.signed_distance(roots, head.vertices, head.faces)).max() < 1e-3
     assert q.inside_stats(anim, head)["inside_fraction"] <= 0.01
+
+
+def test_a_textured_glb_heads_colours_appear_in_the_rendered_frame(tmp_path):
+    """A user's GLB head with a green base-colour texture: the key frame drawn by
+    render.toon shows that green on the face (lit and in shadow), not the flat skin."""
+    import dataclasses
+    import importlib.util
+
+    from PIL import Image
+
+    spec = importlib.util.spec_from_file_location("make_user_head", ROOT / "tools" / "make_user_head.py")
+    maker = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(maker)
+    path = tmp_path / "head.glb"
+    maker.write_user_head(path, texture=np.full((64, 64, 3), (40, 200, 60), np.uint8))
+    g = hairgraph.load(ROOT / "graphs" / "wind_demo.hgraph")
+    for k, v in SMALL.items():
+        g.set(k, v)
+    g.set("head.path", str(path))
+    g.set("head.fit_height", 0.2)
+    g.set("head.recenter", True)
+    g.set("strands.fit_to_head", True)
+    spec = importlib.util.spec_from_file_location("quality_report", ROOT / "tools" / "quality_report.py")
+    report = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(report)
+    head, shown = g.evaluate("head.head", "twos.held")
+    assert head.texture is not None and head.uv is not None
+    image = report.render_key_frames(g, shown, head, [0], full=False)[0]
+    px = image.reshape(-1, 3).astype(int)
+    green = (px[:, 1] > px[:, 0] + 60) & (px[:, 1] > px[:, 2] + 60)
+    assert green.sum() > 2000  # the face, in the texture's colour under the bands
+    plain = report.render_key_frames(g, shown, dataclasses.replace(head, uv=None, texture=None), [0], full=False)[0]
+    p2 = plain.reshape(-1, 3).astype(int)
+    assert ((p2[:, 1] > p2[:, 0] + 60) & (p2[:, 1] > p2[:, 2] + 60)).sum() == 0
+    Image.fromarray(image)  # a valid image

@@ -114,7 +114,12 @@ def measure_graph(path: str, *, cache: str | None, full_render: bool) -> dict:
     inside_shown = q.inside_stats(shown, head)
     fit = q.sketch_fit(ones, sketches)
     fit_shown = q.sketch_fit(shown, sketches)
-    images = render_key_frames(g, shown, head, keys, full_render)
+    # hair-or-not is told by colour: measured over a plain head, so a painted face's dark
+    # eyes and brows are not taken for outline (the hair is drawn the same either way)
+    import dataclasses
+
+    plain = dataclasses.replace(head, uv=None, texture=None, vertex_colors=None)
+    images = render_key_frames(g, shown, plain, keys, full_render and head.texture is None)
     hair, other = q.toon_palette(g.nodes[toon].params)
     cov = [q.stroke_coverage(images[int(s.frame)], s, hair, other) for s in sketches.sketches]
     per_stroke = [f for c in cov for f in c["per_stroke"]]

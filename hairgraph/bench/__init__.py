@@ -1,6 +1,6 @@
 """``hairgraph bench NAME``: each benchmark measured against its peer in the same run.
 
-This package owns running a named benchmark and shaping its result as DESIGN.md's JSON
+This package owns running a named benchmark and shaping its result as docs/CONTRACTS.md's JSON
 object ``{"bench", "machine", "results": {KEY: {"seconds", "rate", "unit", "repeats"}},
 "ratios"}`` (seconds are medians over repeats: these machines are small and noisy).
 """

@@ -4,7 +4,7 @@ The animator loads the drawing as the backdrop of the key frame's image plane, p
 lock, and clicks points along it from root to tip (a click near a point of that lock
 drags it, a right click deletes it); the head and the rest strands are drawn through
 the key camera underneath, so the camera is set by orbiting (middle button or Alt+drag,
-wheel to zoom) until the model sits where the drawing does. The file follows DESIGN.md:
+wheel to zoom) until the model sits where the drawing does. The file follows docs/CONTRACTS.md:
 pixel coordinates from the top left, one polyline per lock, root first, plus the camera.
 """
 

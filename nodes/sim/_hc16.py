@@ -5,7 +5,7 @@ This module owns the exact HC16 batch (``hc16_batch``), its contact variant
 MuJoCo twin (``chain_mjcf``, ``mujoco_rollout``) used both for timing and as an independent
 check of the dynamics, and ``run_hc16``, which times the OpenCL kernel in float32 and float64
 (without and with contact), the numpy reference and MuJoCo's threaded rollout on the same work
-and returns the DESIGN.md benchmark dict.
+and returns the docs/CONTRACTS.md benchmark dict.
 The numpy and MuJoCo runs use fewer chains (and numpy fewer steps) and are reported as
 rates; each result says how many chains and steps it ran. Run as
 ``python -m hairgraph_nodes.sim._hc16`` to print the JSON.
@@ -134,7 +134,7 @@ def _peak_rss_mb() -> float:
 
 
 def run_hc16(repeats: int = 3, chains: int = 8192, save=None) -> dict:
-    """Time HC16 on every simulator; -> the DESIGN.md `sim` benchmark dict.
+    """Time HC16 on every simulator; -> the docs/CONTRACTS.md `sim` benchmark dict.
 
     repeats: timed repeats per simulator (medians reported); chains: the OpenCL batch size;
     save: a path or None; writes the float64 kernel's (chains, 5, 17, 3) points as .npy.

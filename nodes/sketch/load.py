@@ -1,6 +1,6 @@
 """The ``sketch.load`` node: the animator's key-frame sketches, read and checked.
 
-Reads ``*.sketch.json`` files (DESIGN.md's ``hgsketch`` format: image size, key frame,
+Reads ``*.sketch.json`` files (docs/CONTRACTS.md's ``hgsketch`` format: image size, key frame,
 key camera, one root-to-tip pixel polyline per lock) and SVG files (one path per lock,
 the path's id naming the lock; frame and camera from a ``NAME.svg.json`` sidecar or a
 ``<metadata id="hgsketch">`` element). Every stroke is resampled by arc length to the
