@@ -34,10 +34,8 @@ def users_head() -> trimesh.Trimesh:
     return trimesh.util.concatenate([m, clip])
 
 
-@pytest.mark.parametrize("ext", ["obj", "glb", "ply", "stl"])
-def test_own_head_through_wind_demo(tmp_path, ext):
-    path = tmp_path / f"head.{ext}"
-    users_head().export(path)
+def wind_demo_on(path):
+    """wind_demo (small database) on the head file at ``path``, as a user would set it up."""
     g = hairgraph.load(ROOT / "graphs" / "wind_demo.hgraph")
     for k, v in SMALL.items():
         g.set(k, v)
@@ -45,6 +43,14 @@ def test_own_head_through_wind_demo(tmp_path, ext):
     g.set("head.fit_height", 0.2)
     g.set("head.recenter", True)
     g.set("strands.fit_to_head", True)
+    return g
+
+
+@pytest.mark.parametrize("ext", ["obj", "glb", "ply", "stl"])
+def test_own_head_through_wind_demo(tmp_path, ext):
+    path = tmp_path / f"head.{ext}"
+    users_head().export(path)
+    g = wind_demo_on(path)
     r = Evaluator(g).evaluate(["head.head", "strands.model", "transition.animation"])
     assert r.ok, r.errors
     head, model, anim = r.outputs["head"]["head"], r.outputs["strands"]["model"], r.outputs["transition"]["animation"]
@@ -68,13 +74,7 @@ def test_a_textured_glb_heads_colours_appear_in_the_rendered_frame(tmp_path):
     spec.loader.exec_module(maker)
     path = tmp_path / "head.glb"
     maker.write_user_head(path, texture=np.full((64, 64, 3), (40, 200, 60), np.uint8))
-    g = hairgraph.load(ROOT / "graphs" / "wind_demo.hgraph")
-    for k, v in SMALL.items():
-        g.set(k, v)
-    g.set("head.path", str(path))
-    g.set("head.fit_height", 0.2)
-    g.set("head.recenter", True)
-    g.set("strands.fit_to_head", True)
+    g = wind_demo_on(path)
     spec = importlib.util.spec_from_file_location("quality_report", ROOT / "tools" / "quality_report.py")
     report = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(report)

@@ -13,8 +13,8 @@ simulation's own contact forces live with the integrators in ``nodes/sim``.
 Why a grid and not fitted spheres: a grid follows any head (ears, a chin, a bun) to a
 fraction of its cell, its cost per query is eight reads whatever the mesh, and the same
 trilinear formula runs in numpy and in the OpenCL kernel. Measured on the built-in head
-(4 mm cells): the grid's distance is within 0.3 mm of the exact mesh distance over the
-band a lock can reach (``tests/nodes/test_colliders.py``).
+(4 mm cells), over the band a lock can reach: a median error of 0.02 mm against the exact
+mesh distance, about a millimetre at worst at sharp features (``tests/nodes/test_colliders.py``).
 """
 
 from __future__ import annotations
@@ -162,10 +162,10 @@ def keep_outside(
 
     Root to tip: each point is placed at its parent plus the segment's own direction
     (so the rest of the lock follows a pushed point rigidly, its shape kept); a point
-    closer than its clearance is pushed along the collider's normal and put back at the
-    segment's length from its parent, a few times (the pushes converge as long as the
-    segment is longer than the clearance it must gain). Points that need no push are
-    returned bit for bit.
+    closer than its clearance is pushed out along the collider's normal and along the
+    surface, and put back at the segment's length from its parent, a few times (the
+    pushes converge as long as the segment is longer than the clearance it must gain).
+    Points that need no push are returned bit for bit.
     """
     pts = np.asarray(points, dtype=np.float64)
     shape = pts.shape

@@ -301,7 +301,6 @@ def fit_to_stroke(
     clear: np.ndarray,
     *,
     bisections: int = 12,
-    refinements: int = 0,
 ):
     """The key pose of B locks whose projections follow their target polylines.
 
@@ -313,36 +312,13 @@ def fit_to_stroke(
         image scale used: 1 where the stroke is reachable), outside (B,) bool, visible
         (B,) bool (False: no direction kept that lock outside the head / in sight)
 
-    The lock's projected points lie on the polyline, but where its links are spaced
-    unequally in the image its chords cut the polyline's corners a little differently
-    from the polyline's own; a few refinements aim at the polyline displaced by what is
-    left over in Eq. 1's measure, keeping each lock's best.
+    The construction puts the lock's points on the stroke's curve; ``polish`` then fits
+    Eq. 1's measure itself, where the lock's chords and the stroke's differ.
     """
     target_uv = np.asarray(target_uv, np.float64)
-    if refinements == 0:
-        best, alpha, outside, visible = _fit_once(points, target_uv, cam, frame, clear, bisections)
-        best = polish(best, target_uv[:, :1] + alpha[:, None, None] * (target_uv - target_uv[:, :1]), cam, frame, clear)
-        return best, alpha, outside, visible
-
-    def residual(pose):
-        uv, _ = project(pose, cam)
-        return target_uv - resample_equal_arc(uv)
-
-    aim = target_uv.copy()
-    best, alpha, outside, visible = _fit_once(points, aim, cam, frame, clear, bisections)
-    err = np.abs(residual(best)).sum(axis=(1, 2))
-    for _ in range(refinements):
-        aim = aim + residual(best)
-        aim[:, 0] = target_uv[:, 0]
-        cand = _fit_once(points, aim, cam, frame, clear, bisections)
-        e = np.abs(residual(cand[0])).sum(axis=(1, 2))
-        better = e < err
-        if not np.any(better):
-            break
-        err = np.where(better, e, err)
-        for dst, src in zip((best, alpha, outside, visible), cand):
-            dst[better] = src[better]
-    return best, alpha, outside, visible
+    best, alpha, outside, visible = _fit_once(points, target_uv, cam, frame, clear, bisections)
+    scaled = target_uv[:, :1] + alpha[:, None, None] * (target_uv - target_uv[:, :1])
+    return polish(best, scaled, cam, frame, clear), alpha, outside, visible
 
 
 COLLISION_PX_PER_MM = 20.0  # weight of a clearance violation against a pixel of misfit

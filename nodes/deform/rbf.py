@@ -63,8 +63,8 @@ def deform_key(db: MotionDB, sketch, seq, frm, sketched, r: float, smoothing: fl
     seq, frm: (K,) int64 chosen unit and frame per lock; sketched: (K,) bool; lead: the
     lock whose unit's head pose is the shot's
     returns: points (F, K, L+1, 3) float64, boundary (F, K, L+1, 2, 3) float64, angle
-        offsets (K, L) float64, and the ids of the lock indices no direction kept
-        outside the head or in sight (list of (k, why))
+        offsets (K, L) float64, and the locks whose stroke could not be followed as
+        drawn (a list of (lock index, why) for the warnings)
     """
     S, F, K, P, _ = db.points.shape
     L = P - 1
