@@ -21,13 +21,9 @@ from .errors import HairgraphError, InputError
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
 
 
-class BadInput(Exception):
-    pass
-
-
 class _Parser(argparse.ArgumentParser):
     def error(self, message):  # one line, exit 2, as for any other bad input
-        self.exit(EXIT_BAD_INPUT, f"hairgraph: {message} (see 'hairgraph {self.prog.split()[-1]} --help')\n")
+        self.exit(EXIT_BAD_INPUT, f"hairgraph: {message} (see '{self.prog} --help')\n")
 
 
 def _parse_set(expr: str):
@@ -139,15 +135,17 @@ def cmd_run(args) -> int:
         print(json.dumps(report, indent=2))
     computed = sum(1 for s in res.stats.values() if s.cached is None and not s.error)
     cached = sum(1 for s in res.stats.values() if s.cached)
-    if not args.quiet:
+    roots = [nid for nid, reason in sorted(res.errors.items()) if not reason.startswith("not computed")]
+    if roots:  # an error is one line, whatever else went right: the rest is in report.json
+        more = f" ({len(roots) - 1} more failed: see {out / 'report.json'})" if len(roots) > 1 else ""
+        reason = " ".join(res.errors[roots[0]].splitlines())
+        sys.stderr.write(f"hairgraph: node {roots[0]!r} failed: {reason}{more}\n")
+    elif not args.quiet:
         sys.stderr.write(
             f"hairgraph: {len(res.stats)} nodes ({computed} computed, {cached} from cache) in {wall:.2f} s; "
             f"report: {out / 'report.json'}\n"
         )
     if res.errors:
-        roots = [nid for nid, reason in sorted(res.errors.items()) if not reason.startswith("not computed")]
-        for nid in roots:
-            sys.stderr.write(f"hairgraph: node {nid!r} failed: {res.errors[nid]}\n")
         # A node that refused its input (a broken sketch file, an empty mesh, a NaN) is bad
         # input, exit 2, like a broken graph file; anything else is a failure, exit 1.
         if roots and all(res.stats[nid].bad_input for nid in roots):
@@ -157,10 +155,11 @@ def cmd_run(args) -> int:
 
 
 def cmd_validate(args) -> int:
-    from .fileformat import load
+    from .fileformat import check_input_files, load
 
     g = load(args.file)
     g.validate()
+    check_input_files(g)
     print(f"{args.file}: ok ({len(g.nodes)} nodes, {len(g.edges)} edges)")
     return EXIT_OK
 
@@ -173,13 +172,42 @@ def cmd_nodes(args) -> int:
     if args.json:
         print(json.dumps({"nodes": types, "problems": reg.load_problems}, indent=2))
     else:
-        for t in types:
-            ins = ", ".join(f"{p['name']}:{p['type']}" for p in t["inputs"])
-            outs = ", ".join(f"{p['name']}:{p['type']}" for p in t["outputs"])
-            print(f"{t['type']:<22} v{t['version']}  ({ins}) -> ({outs})  {t['doc'][:60]}")
+        print("\n\n".join("\n".join(_describe_text(t)) for t in types))
         for p in reg.load_problems:
             sys.stderr.write(f"hairgraph: warning: {p}\n")
     return EXIT_OK
+
+
+def _describe_text(t: dict, width: int = 88) -> list[str]:
+    """A node type as ``hairgraph nodes`` shows it: its doc wrapped at word boundaries,
+    then one line per port and per parameter (default, range or choices, unit, doc)."""
+    import textwrap
+
+    def wrapped(text: str, indent: str) -> list[str]:
+        return textwrap.wrap(
+            text, width, initial_indent=indent, subsequent_indent=indent + "    ", break_long_words=False
+        ) or [indent]
+
+    lines = [f"{t['type']}  v{t['version']}  [{t['category']}]{'  (side effect)' if t['side_effect'] else ''}"]
+    if t["doc"]:
+        lines += wrapped(t["doc"], "  ")
+    for p in t["inputs"]:
+        opt = " (optional)" if p["optional"] else ""
+        lines += wrapped(f"in     {p['name']}: {p['type']}{opt}" + (f" - {p['doc']}" if p["doc"] else ""), "  ")
+    for p in t["outputs"]:
+        lines += wrapped(f"out    {p['name']}: {p['type']}" + (f" - {p['doc']}" if p["doc"] else ""), "  ")
+    for p in t["params"]:
+        text = f"param  {p['name']} = " + ("<required>" if p["default"] is None else json.dumps(p["default"]))
+        if "choices" in p:
+            text += " {" + ", ".join(json.dumps(c) for c in p["choices"]) + "}"
+        elif "min" in p or "max" in p:
+            text += f" [{p.get('min', '-inf')}, {p.get('max', 'inf')}]"
+        if p.get("unit"):
+            text += f" {p['unit']}"
+        if p["doc"]:
+            text += f" - {p['doc']}"
+        lines += wrapped(text, "  ")
+    return lines
 
 
 def _load_with_sets(args):

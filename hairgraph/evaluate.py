@@ -68,12 +68,6 @@ class EvalResult:
         return not self.errors
 
 
-def _canonical(value: Any) -> Any:
-    # Params are already validated JSON; floats are normalised so 1 and 1.0 hash alike
-    # only where the declaration made them floats (validate() returns float for float).
-    return value
-
-
 def _freeze(value: Any) -> Any:
     """Make arrays in a node's outputs read-only: a downstream node that writes into
     its input would otherwise silently corrupt the cached value."""

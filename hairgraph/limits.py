@@ -15,15 +15,14 @@ USABLE_FRACTION = 0.8
 
 
 def available_memory() -> int:
-    """Bytes this machine can still give (Linux MemAvailable), or 16 GiB where unknown."""
+    """Bytes this machine can still give (psutil's ``available``: MemAvailable on
+    Linux), or 16 GiB where unknown."""
     try:
-        with open("/proc/meminfo") as f:
-            for line in f:
-                if line.startswith("MemAvailable:"):
-                    return int(line.split()[1]) * 1024
-    except (OSError, ValueError, IndexError):
-        pass
-    return FALLBACK_BYTES
+        import psutil
+
+        return int(psutil.virtual_memory().available)
+    except (ImportError, OSError, AttributeError, ValueError):
+        return FALLBACK_BYTES
 
 
 def check_memory(need_bytes: float, what: str, advice: str, *, cap_bytes: int | None = None) -> None:

@@ -148,10 +148,6 @@ def subgraph_node_type(doc: dict, name: str, registry: Registry) -> NodeType:
     return nt
 
 
-class _Feed:
-    """A constant inner source standing in for an exposed input."""
-
-
 def run_subgraph(inner: Graph, input_map, output_map, param_map, kwargs, ctx) -> dict:
     from .evaluate import Evaluator
 

@@ -9,6 +9,7 @@ ever *looks up* ids here: it never imports a module it names.
 from __future__ import annotations
 
 import os
+import re
 from importlib.metadata import entry_points
 from pathlib import Path
 
@@ -55,13 +56,14 @@ class Registry:
                 self.load_problems.append(f"node pack {ep.name!r}: {type(e).__name__}: {e}")
 
     def load_env_packs(self, spec: str | None = None) -> None:
-        """Node packs named in ``$HAIRGRAPH_NODE_PACKS`` ("module:function" entries,
-        os.pathsep separated): for developing a pack without installing it. This names
-        modules through the environment of the user's own shell, never through a file."""
+        """Node packs named in ``$HAIRGRAPH_NODE_PACKS`` ("module:function" or "module"
+        entries, separated by "," or ";", not by os.pathsep: ":" is taken by the entries
+        themselves): for developing a pack without installing it. This names modules
+        through the environment of the user's own shell, never through a file."""
         spec = os.environ.get("HAIRGRAPH_NODE_PACKS", "") if spec is None else spec
         import importlib
 
-        for item in filter(None, spec.split(os.pathsep)):
+        for item in filter(None, (s.strip() for s in re.split(r"[,;]", spec))):
             mod, _, attr = item.partition(":")
             try:
                 obj = getattr(importlib.import_module(mod), attr or "node_classes")

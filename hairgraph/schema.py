@@ -31,6 +31,7 @@ PARAM_KINDS = (
     "vec",
     "color",
     "path",  # an input file, resolved relative to the graph file
+    "paths",  # a list of input files, each resolved relative to the graph file
     "outpath",  # a file name written under the run's --out folder, never outside it
     "list",  # a JSON list of scalars / lists / small dicts (e.g. impulse designs)
     "json",  # any JSON value (dicts allowed), validated by the node itself
@@ -146,6 +147,10 @@ class Param:
                 raise ParamError("string longer than 4096 characters")
             if kind == "outpath":
                 check_relative_path(value)
+            return value
+        if kind == "paths":
+            if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
+                raise ParamError(f"expected a list of file names, got {_short(value)}")
             return value
         if kind == "list":
             if not isinstance(value, list):

@@ -159,3 +159,71 @@ def test_locks_and_sketch_template_refuse_a_graph_without_the_nodes_they_need(ru
 def test_help_names_the_sketch_commands(run_cli):
     res = run_cli("--help")
     assert res.returncode == 0 and "locks" in res.stdout and "sketch-template" in res.stdout
+
+
+def test_no_command_points_at_the_help(run_cli):
+    res = run_cli()
+    assert res.returncode == 2 and "see 'hairgraph --help'" in res.stderr, res.stderr
+    res = run_cli("run")
+    assert res.returncode == 2 and "see 'hairgraph run --help'" in res.stderr, res.stderr
+
+
+def test_nodes_text_shows_ports_and_params_and_wraps_docs_at_words(run_cli):
+    text = run_cli("nodes").stdout
+    types = {t["type"]: t for t in json.loads(run_cli("nodes", "--json").stdout)["nodes"]}
+    blocks = {b.splitlines()[0].split()[0]: b.splitlines() for b in text.strip().split("\n\n")}
+    assert set(blocks) == set(types)
+    assert "  param  value = 1.0 [-1000000000.0, 1000000000.0] - the number" in blocks["test.source"]
+    assert "  in     b: float (optional)" in blocks["test.add"] and "  out    out: float" in blocks["test.add"]
+    choices = [p for t in types.values() for p in t["params"] if "choices" in p][0]
+    assert any(
+        f"{choices['name']} = " in ln and json.dumps(choices["choices"][-1]) in ln for b in blocks.values() for ln in b
+    )
+    for tid, lines in blocks.items():
+        ports = [i for i, ln in enumerate(lines) if ln.split()[0] in ("in", "out", "param")]
+        doc = lines[1 : ports[0] if ports else None]
+        assert all(len(ln) <= 88 for ln in doc), tid
+        assert " ".join(ln.strip() for ln in doc) == " ".join(types[tid]["doc"].split()), tid  # every word, none cut
+
+
+def _wind_demo_copy(tmp_path, **changes):
+    import shutil
+
+    from tests.conftest import ROOT
+
+    shutil.copytree(ROOT / "graphs" / "sketches", tmp_path / "sketches", dirs_exist_ok=True)
+    doc = json.loads((ROOT / "graphs" / "wind_demo.hgraph").read_text())
+    for ref, value in changes.items():
+        nid, param = ref.split("__")
+        doc["nodes"][nid]["params"][param] = value
+    p = tmp_path / "wind_demo.hgraph"
+    p.write_text(json.dumps(doc))
+    return p
+
+
+def test_validate_refuses_a_graph_whose_input_file_is_missing(run_cli, tmp_path):
+    res = run_cli("validate", _wind_demo_copy(tmp_path))
+    assert res.returncode == 0 and "ok" in res.stdout, res.stderr
+    res = run_cli("validate", _wind_demo_copy(tmp_path, head__path="heads/missing_head.obj"))
+    assert res.returncode == 2, res.stdout
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 1 and "missing_head.obj" in lines[0], res.stderr
+    assert "node 'head'" in lines[0] and "field 'path'" in lines[0] and "wind_demo.hgraph" in lines[0]
+    # a missing sketch among sketch.load's paths
+    paths = ["sketches/wind_1.sketch.json", "sketches/gone.sketch.json"]
+    res = run_cli("validate", _wind_demo_copy(tmp_path, sketches__paths=paths))
+    lines = res.stderr.strip().splitlines()
+    assert res.returncode == 2 and len(lines) == 1 and "gone.sketch.json" in lines[0], res.stderr
+    assert "node 'sketches'" in lines[0] and "field 'paths'" in lines[0]
+
+
+def test_run_on_bad_input_prints_one_line(run_cli, registry, tmp_path):
+    broken = tmp_path / "broken.hgraph"
+    broken.write_text('{"format": "hgraph", "version": 1, "nodes": {"a": {"type": "test.source", "params": {"x": 1}}}}')
+    res = run_cli("run", broken, "--out", tmp_path / "o")
+    assert res.returncode == 2 and len(res.stderr.strip().splitlines()) == 1, res.stderr
+    assert "broken.hgraph" in res.stderr and "'a'" in res.stderr
+    # a node refusing its input while the graph runs: one line too, without --quiet
+    res = run_cli("run", _graph_file(registry, tmp_path, fail=True), "--out", tmp_path / "o")
+    assert res.returncode == 2 and len(res.stderr.strip().splitlines()) == 1, res.stderr
+    assert "node 'broken' failed: the lock layout is empty" in res.stderr

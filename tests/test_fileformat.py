@@ -171,3 +171,33 @@ def test_a_version_bump_without_a_rule_keeps_the_parameters(registry):
         assert g.get("a.k") == 1.0 and json.loads(dumps(g))["nodes"]["a"]["type_version"] == 3
     finally:
         nt.version = old
+
+
+def test_check_input_files_names_each_missing_file(registry, tmp_path):
+    from hairgraph import Out, Param, node
+    from hairgraph.fileformat import check_input_files
+
+    @node("test.read_many", category="Test")
+    class ReadMany:
+        """Reads several files."""
+
+        files = Param([], kind="paths")
+        out = Out(float)
+
+        def compute(self, *, files):
+            return {"out": float(len(files))}
+
+    registry.register(ReadMany)
+    g = Graph(registry)
+    g.add("test.read", "one", path="data.txt")
+    g.add("test.read", "builtin", path="builtin:head")
+    g.add("test.read_many", "many", files=["a.txt", "sub/b.txt"])
+    save(g, tmp_path / "g.hgraph")
+    g = load(tmp_path / "g.hgraph", registry)
+    for name, node_id, field in [("a.txt", "many", "files"), ("b.txt", "many", "files"), ("data.txt", "one", "path")]:
+        with pytest.raises(InputError, match=name) as e:
+            check_input_files(g)
+        assert (e.value.node, e.value.field, e.value.file) == (node_id, field, str(tmp_path / "g.hgraph"))
+        (tmp_path / "sub").mkdir(exist_ok=True)
+        (tmp_path / ("sub/" if name == "b.txt" else "") / name).write_text("x")
+    check_input_files(g)  # all there now; builtin: values are not files

@@ -56,3 +56,40 @@ def test_an_installed_pack_registers_and_a_broken_one_is_reported(tmp_path):
     types = {t["type"]: t for t in out["nodes"]}
     assert types["mypack.constant"]["source"] == "mypack" and "sim.batch" in types
     assert any("brokenpack" in p and "this pack is broken" in p for p in out["problems"])
+
+
+def test_node_packs_env_takes_module_function_entries(tmp_path):
+    # "module:function" must name the function: ':' is not a list separator here
+    (tmp_path / "extra_pack.py").write_text(
+        textwrap.dedent(
+            """
+            from hairgraph import Out, Param, node
+
+            @node("extra.constant", category="Extra")
+            class Constant:
+                '''A constant.'''
+                value = Param(1.0)
+                out = Out(float)
+
+                def compute(self, *, value):
+                    return {"out": value}
+
+            def my_nodes():
+                return [Constant]
+            """
+        )
+    )
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(tmp_path), str(ROOT)]))
+    env["HAIRGRAPH_NODE_PACKS"] = "tests.support.counting_pack:node_classes, extra_pack:my_nodes"
+    res = subprocess.run(
+        [sys.executable, "-m", "hairgraph.cli", "nodes", "--json"],
+        capture_output=True,
+        text=True,
+        env=env,
+        cwd=tmp_path,
+    )
+    assert res.returncode == 0, res.stderr
+    out = json.loads(res.stdout)
+    types = {t["type"]: t for t in out["nodes"]}
+    assert out["problems"] == []
+    assert types["extra.constant"]["source"] == "extra_pack:my_nodes" and "test.read" in types

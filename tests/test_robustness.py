@@ -126,15 +126,49 @@ def test_mutated_presets_load_or_fail_with_our_error(path, value):
         pass
 
 
-def test_fuzzing_wrote_nothing(tmp_path):
-    # the loaders are pure: no file appears anywhere we can see after a burst of hostile input
-    before = set(os.listdir(tmp_path))
+def _tree(root):
+    """Every file and folder under ``root`` with its size, mtime and content."""
+    out = {}
+    for dirpath, dirs, files in os.walk(root):
+        for name in dirs + files:
+            p = os.path.join(dirpath, name)
+            st = os.stat(p)
+            content = open(p, "rb").read() if name in files else None
+            out[os.path.relpath(p, root)] = (st.st_size if content is not None else None, st.st_mtime_ns, content)
+    return out
+
+
+def test_fuzzed_loads_change_no_file_and_write_nothing(tmp_path, monkeypatch):
+    # the loader is pure: hostile graph files, read from a folder with presets and data
+    # beside them, leave that folder, the working folder and the cache folder as they were
+    from hairgraph.fileformat import load
+
+    graphs, work = tmp_path / "graphs", tmp_path / "work"
+    (graphs / "presets").mkdir(parents=True)
+    (graphs / "presets" / "p.hgpreset").write_text(json.dumps(PRESET))
+    (graphs / "data.txt").write_text("data")
+    work.mkdir()
+    monkeypatch.chdir(work)
+    monkeypatch.setenv("HAIRGRAPH_CACHE_DIR", str(tmp_path / "cache"))
+    doc = json.loads(json.dumps(VALID))
+    doc["nodes"]["r"] = {"type": "test.read", "params": {"path": "data.txt"}}
+    doc["nodes"]["p"] = {"type": "preset.p", "params": {"k": 2.0}}
+    values = ["../../x", "/tmp/x", "r.txt", "data.txt", None, 3.0, {"k": "../y"}]
+    files = []
     for i in range(200):
+        p = graphs / f"f{i}.hgraph"
+        p.write_text(json.dumps(_mutate(doc, [i % 5, i, i // 5], values[i % len(values)])))
+        files.append(p)
+    before = _tree(tmp_path)
+    loaded = 0
+    for p in files:
         try:
-            graph_from_document(_mutate(VALID, [i % 4, i], "../../x" if i % 2 else None), "f", _registry())
+            load(p, _registry())
+            loaded += 1
         except HairgraphError:
             pass
-    assert set(os.listdir(tmp_path)) == before
+    assert 0 < loaded < len(files)  # both kinds of file were met
+    assert _tree(tmp_path) == before
 
 
 SAVER = textwrap.dedent(

@@ -44,7 +44,7 @@ from .canvas import GraphScene, GraphView, _short_seconds
 from .params import ParamPanel
 from .search import NodeSearch
 from .undo import Document
-from .viewers import FrameViewer, KeyFrameViewer, MatchViewer, TransitionViewer, View3D, sketch_types_available
+from .viewers import FrameViewer, KeyFrameViewer, MatchViewer, TransitionViewer, View3D
 from .worker import EvalThread
 
 AUTOSAVE_MS = 60_000
@@ -133,7 +133,7 @@ class MainWindow(QMainWindow):
         self.view3d = View3D()
         self.transition = TransitionViewer()
         self.match_viewer = MatchViewer()
-        self.keyframe_viewer = KeyFrameViewer() if sketch_types_available() else None
+        self.keyframe_viewer = KeyFrameViewer()
         self.d_params = self._dock("Parameters", self.panel, Qt.RightDockWidgetArea, "params")
         self.d_frames = self._dock("Frame viewer", self.frame_viewer, Qt.RightDockWidgetArea, "frames")
         self.d_3d = self._dock("3D view", self.view3d, Qt.RightDockWidgetArea, "view3d")
@@ -143,10 +143,9 @@ class MainWindow(QMainWindow):
         self.d_match = self._dock("Match errors", self.match_viewer, Qt.BottomDockWidgetArea, "match")
         self.splitDockWidget(self.d_curve, self.d_match, Qt.Horizontal)
         self.viewer_docks = [self.d_frames, self.d_3d, self.d_curve, self.d_match]
-        if self.keyframe_viewer is not None:
-            self.d_key = self._dock("Key frame", self.keyframe_viewer, Qt.BottomDockWidgetArea, "keyframe")
-            self.tabifyDockWidget(self.d_match, self.d_key)
-            self.viewer_docks.append(self.d_key)
+        self.d_key = self._dock("Key frame", self.keyframe_viewer, Qt.BottomDockWidgetArea, "keyframe")
+        self.tabifyDockWidget(self.d_match, self.d_key)
+        self.viewer_docks.append(self.d_key)
         self.resizeDocks([self.d_params, self.d_frames], [390, 470], Qt.Horizontal)
         self.resizeDocks([self.d_curve], [230], Qt.Vertical)
 

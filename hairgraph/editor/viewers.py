@@ -584,14 +584,6 @@ class MatchViewer(QWidget):
             self.plot.addItem(pg.InfiniteLine(pos=float(th), angle=0, pen=pg.mkPen("#eb5046", style=Qt.DashLine)))
 
 
-def sketch_types_available() -> bool:
-    try:
-        import hairgraph.types.sketch  # noqa: F401
-    except ImportError:
-        return False
-    return True
-
-
 class KeyFrameViewer(QWidget):
     """A key frame's sketch (the drawn polylines, in pixels) over the projected matched
     strands (the chosen unit and frame of each lock, through the key camera)."""

@@ -55,10 +55,6 @@ def _skew(v):
     return np.stack([np.stack([z, -w, y], -1), np.stack([w, z, -x], -1), np.stack([-y, x, z], -1)], -2)
 
 
-def _sym_inv(D):
-    return np.linalg.inv(D)
-
-
 def forward_dynamics(
     model: ChainBatch,
     q: np.ndarray,
@@ -155,7 +151,7 @@ def forward_dynamics(
     damp = implicit_dt * model.damping
     for i in range(L - 1, -1, -1):
         A, Bm, C = IA_A[:, i], IA_B[:, i], IA_C[:, i]
-        Di = _sym_inv(A + damp[:, i, None, None] * eye)
+        Di = np.linalg.inv(A + damp[:, i, None, None] * eye)
         Dinv[:, i] = Di
         uu[:, i] = tau[:, i] - pw[:, i]
         if i == 0:

@@ -202,7 +202,7 @@ class SketchLoad:
 
     model = In(HairModel, doc="the hair model: lock ids and segment count L")
     cameras = In(KeyCameras, optional=True, doc="key cameras overriding the files' (one: for every sketch)")
-    paths = Param([], kind="list", doc="sketch files (.sketch.json or .svg), relative to the graph file")
+    paths = Param([], kind="paths", doc="sketch files (.sketch.json or .svg), relative to the graph file")
     frames = Param(120, min=1, max=100_000, doc="length of the shot: key frames must lie in 0..frames-1")
     root_warn_px = Param(
         25.0,
