@@ -43,6 +43,7 @@ def wind_demo_on(path):
     g.set("head.fit_height", 0.2)
     g.set("head.recenter", True)
     g.set("strands.fit_to_head", True)
+    g.set("sketches.paths", g.get("sketches.paths")[:2])  # two keys: the head, not the sketches, is under test
     return g
 
 

@@ -60,12 +60,11 @@ class Colliders:
         outside = np.linalg.norm(g - gc, axis=-1) * self.sdf_cell
         i0 = np.minimum(np.floor(gc).astype(np.int64), n - 2)
         t = gc - i0
-        v = self.sdf.astype(np.float64)
-        c = {}
+        c = {}  # the eight corners, gathered from the float32 grid, then in float64
         for dx in (0, 1):
             for dy in (0, 1):
                 for dz in (0, 1):
-                    c[dx, dy, dz] = v[i0[..., 0] + dx, i0[..., 1] + dy, i0[..., 2] + dz]
+                    c[dx, dy, dz] = self.sdf[i0[..., 0] + dx, i0[..., 1] + dy, i0[..., 2] + dz].astype(np.float64)
         tx, ty, tz = t[..., 0], t[..., 1], t[..., 2]
         # along z, then y, then x; the gradient from the same eight values
         c00 = c[0, 0, 0] + tz * (c[0, 0, 1] - c[0, 0, 0])
