@@ -47,12 +47,8 @@ class Camera:
 
     def basis(self, *, where: str = "camera") -> np.ndarray:
         """(3, 3) float64 rows: right (+u), down (+v), forward (the view direction), unit
-        vectors in world space, read-only (computed once per camera: projection calls it
-        on every use). Raises CameraError (naming ``where``) when the camera looks nowhere
-        (position = target) or ``up`` is zero or along the view."""
-        cached = self.__dict__.get("_basis")
-        if cached is not None:
-            return cached
+        vectors in world space. Raises CameraError (naming ``where``) when the camera
+        looks nowhere (position = target) or ``up`` is zero or along the view."""
         fwd = np.asarray(self.target, np.float64) - np.asarray(self.position, np.float64)
         n = float(np.linalg.norm(fwd))
         if not math.isfinite(n) or n < 1e-9:
@@ -70,10 +66,7 @@ class Camera:
             raise CameraError(f"{where}: up {np.asarray(self.up).tolist()} is parallel to the view direction")
         right /= nr
         down = np.cross(fwd, right)
-        out = np.stack([right, down, fwd])
-        out.setflags(write=False)
-        self.__dict__["_basis"] = out  # a frozen dataclass: not a field, never encoded
-        return out
+        return np.stack([right, down, fwd])
 
     def focal_pixels(self) -> float:
         """The focal length in pixels, (height / 2) / tan(fov_deg / 2)."""
