@@ -1,4 +1,4 @@
-"""The HC16 benchmark workload (docs/HC16.md) and the `sim` benchmark that times it.
+"""The HC16 benchmark workload (docs/workload-hc16.md) and the `sim` benchmark that times it.
 
 This module owns the exact HC16 batch (``hc16_batch``), its contact variant
 (``hc16_contact_batch``: the same chains falling onto one sphere, ``CONTACT_SPHERE``), its
