@@ -89,6 +89,38 @@ def _collect_report_sections(outputs: dict) -> dict:
     return sections
 
 
+def _report_nodes(g, res) -> list[dict]:
+    """Every node of the graph, in dataflow order: its stats when the run visited it, and
+    ``cached`` with no time when it was not needed (everything downstream of it came from
+    the cache), so a re-run's report lists the same nodes as the cold run's."""
+    rows = []
+    for nid in g.topological_order():
+        if nid in res.stats:
+            rows.append(res.stats[nid].as_report())
+        else:
+            rows.append(
+                {"id": nid, "type": g.nodes[nid].type_id, "seconds": 0.0, "cached": True, "cache": "not needed"}
+            )
+    return rows
+
+
+def _report_values(ev, g, res) -> dict:
+    """The outputs that add rows to report.json (a type with ``report_entries``, such as
+    match.find's matches) of nodes the run did not visit, pulled now: from the caches, so
+    nearly free, and the report of an unchanged re-run lists its matches too."""
+    wanted = [
+        f"{nid}.{port}"
+        for nid in g.topological_order()
+        if nid not in res.stats and nid not in res.errors
+        for port, out in g.nodes[nid].type.outputs.items()
+        if callable(getattr(out.type, "report_entries", None))
+    ]
+    if not wanted:
+        return {}
+    extra = ev.evaluate(wanted)
+    return {nid: vals for nid, vals in extra.outputs.items() if nid not in res.outputs}
+
+
 def cmd_run(args) -> int:
     from .cache import DiskCache, atomic_write_bytes
     from .evaluate import Evaluator
@@ -125,8 +157,8 @@ def cmd_run(args) -> int:
     report = {
         "graph": str(args.file),
         "seconds": round(wall, 6),
-        "nodes": [res.stats[nid].as_report() for nid in g.topological_order() if nid in res.stats],
-        **_collect_report_sections(res.outputs),
+        "nodes": _report_nodes(g, res),
+        **_collect_report_sections({**_report_values(ev, g, res), **res.outputs}),
     }
     if res.errors:
         report["errors"] = [{"id": k, "reason": v} for k, v in sorted(res.errors.items())]

@@ -74,3 +74,18 @@ def test_wind_demo_animation_and_changing_c_rematches_nothing():
     r2 = ev.evaluate(["twos.held"])
     recomputed = {nid for nid, st in r2.stats.items() if st.cached is None}
     assert recomputed == {"transition", "twos"}
+
+
+def test_an_unchanged_rerun_reports_every_node_and_the_matches(tmp_path):
+    args = ["run", str(GRAPHS / "wind_demo.hgraph"), "--cache", str(tmp_path / "cache"), "--quiet"]
+    for s in REDUCED:
+        args += ["--set", s]
+    out = tmp_path / "out"
+    assert main([*args, "--out", str(out)]) == 0
+    cold = json.loads((out / "report.json").read_text())
+    assert main([*args, "--out", str(out)]) == 0  # the same run again: nothing to do
+    warm = json.loads((out / "report.json").read_text())
+    assert [n["id"] for n in warm["nodes"]] == [n["id"] for n in cold["nodes"]]  # every node, in order
+    assert len(warm["nodes"]) == len(hairgraph.load(GRAPHS / "wind_demo.hgraph").nodes)
+    assert all(n["cached"] for n in warm["nodes"])
+    assert warm["matches"] == cold["matches"] and warm["matches"]
