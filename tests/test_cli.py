@@ -35,13 +35,16 @@ def test_run_writes_report_and_outputs_then_reuses_the_disk_cache(run_cli, regis
     res = run_cli("run", p, "--out", out, "--json")
     report = json.loads(res.stdout)
     # pull-based: the export already wrote its file from the same inputs, so nothing
-    # upstream of it is even visited
-    assert {n["id"]: n["cached"] for n in report["nodes"]} == {"w": True}
+    # upstream of it is even visited; the report still lists every node
+    visited = {n["id"]: n["cached"] for n in report["nodes"] if n.get("cache") != "not needed"}
+    assert visited == {"w": True} and [n["id"] for n in report["nodes"]] == ["s", "a", "w"]
+    assert all(n["cached"] for n in report["nodes"])
     assert counter() == {"src": 1, "add": 1}
     # a deleted output is written again, from the cached upstream value
     (out / "result.txt").unlink()
     report = json.loads(run_cli("run", p, "--out", out, "--json").stdout)
-    assert {n["id"]: n["cached"] for n in report["nodes"]} == {"a": True, "w": False}
+    visited = {n["id"]: n["cached"] for n in report["nodes"] if n.get("cache") != "not needed"}
+    assert visited == {"a": True, "w": False}
     assert (out / "result.txt").read_text() == "3.0" and counter() == {"src": 1, "add": 1}
     # the same graph into another folder writes there too
     assert run_cli("run", p, "--out", tmp_path / "elsewhere").returncode == 0
