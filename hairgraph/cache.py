@@ -6,20 +6,37 @@ temporary file in the same folder, flushed and renamed into place, so a reader s
 either the whole entry or none; each entry carries a SHA-256 of its payload and its
 length, verified on every read, so a corrupt or truncated entry is dropped and its node
 recomputed, never returned. Payloads use ``hairgraph.data``'s pickle-free codec.
+
+The disk cache is bounded (default 4 GiB; ``HAIRGRAPH_CACHE_SIZE`` or a ``limit_bytes``
+argument, parsed by ``parse_size``) with least-recently-used eviction that concurrent
+processes share through the folder itself: an entry file's mtime is its last use (a
+verified read touches it), and after a write that takes the folder's total over the limit
+the writer deletes the oldest entries, never the one it just wrote, until it is under.
+Eviction frees down to 90% of the limit, so a full cache needs no scan on every write.
+A process keeps a running total per folder and rescans the folder (``scan``: one
+``scandir`` per shard) when that total passes the limit or a second has gone by (at most
+5% of the time scanning), so other processes' writes are counted; a file that vanishes
+meanwhile (another process evicted it) is skipped. Between two scans concurrent writers
+can overshoot the limit by what the others wrote meanwhile; ``prune`` (which ``hairgraph
+run`` calls once at its end) scans and brings the folder under it. Eviction only unlinks
+whole entries, so nothing half-written is ever read.
 """
 
 from __future__ import annotations
 
 import hashlib
 import os
+import re
 import struct
 import tempfile
 import threading
+import time
 from collections import OrderedDict
 from pathlib import Path
 from typing import Any
 
 from . import data
+from .errors import InputError
 
 MAGIC = b"HGC1"
 _HEADER = struct.Struct("<4s32sQ")  # magic, sha256(payload), len(payload)
@@ -80,12 +97,85 @@ def default_cache_dir() -> Path:
     return Path(platformdirs.user_cache_dir("hairgraph")) / "v1"
 
 
-class DiskCache:
-    """Content-addressed, crash-safe, verified on read."""
+DEFAULT_LIMIT = 4 << 30  # 4 GiB
 
-    def __init__(self, root: str | Path | None = None):
+_UNITS = {
+    "": 1,
+    "b": 1,
+    "k": 10**3,
+    "kb": 10**3,
+    "m": 10**6,
+    "mb": 10**6,
+    "g": 10**9,
+    "gb": 10**9,
+    "t": 10**12,
+    "tb": 10**12,
+    "kib": 1 << 10,
+    "mib": 1 << 20,
+    "gib": 1 << 30,
+    "tib": 1 << 40,
+}
+_SIZE = re.compile(r"\s*([0-9]+(?:\.[0-9]*)?|\.[0-9]+)\s*([a-zA-Z]*)\s*")
+
+
+def parse_size(text: str) -> int:
+    """Bytes from ``"500MB"``, ``"2GB"``, ``"1.5GiB"`` or ``"123456"`` (KB, MB, GB, TB
+    are powers of 1000; KiB, MiB, GiB, TiB of 1024). ValueError for anything else."""
+    m = _SIZE.fullmatch(str(text))
+    unit = m and _UNITS.get(m.group(2).lower())
+    if not m or unit is None:
+        raise ValueError(f"{text!r} is not a size (e.g. 500MB, 2GB, 4GiB or a number of bytes)")
+    n = int(float(m.group(1)) * unit)
+    if n <= 0:
+        raise ValueError(f"{text!r}: the cache size must be more than 0 bytes")
+    return n
+
+
+def default_cache_limit() -> int:
+    """``HAIRGRAPH_CACHE_SIZE`` if set (InputError if it is not a size), else 4 GiB."""
+    env = os.environ.get("HAIRGRAPH_CACHE_SIZE")
+    if not env:
+        return DEFAULT_LIMIT
+    try:
+        return parse_size(env)
+    except ValueError as e:
+        raise InputError(f"HAIRGRAPH_CACHE_SIZE: {e}") from None
+
+
+class _Usage:
+    """A process's running estimate of one folder's total bytes (shared by its DiskCaches)."""
+
+    RESCAN_S = 1.0  # at least this often while writing, and at most 5% of the time scanning
+
+    def __init__(self):
+        self.lock = threading.Lock()
+        self.total: int | None = None  # None: not scanned yet
+        self.scanned_at = 0.0
+        self.scan_s = 0.0  # how long the last scan took
+
+    def stale(self, now: float) -> bool:
+        return self.total is None or now - self.scanned_at >= max(self.RESCAN_S, 20 * self.scan_s)
+
+
+_usage: dict[str, _Usage] = {}
+_usage_lock = threading.Lock()
+
+
+def _usage_of(root: Path) -> _Usage:
+    key = os.path.abspath(root)
+    with _usage_lock:
+        return _usage.setdefault(key, _Usage())
+
+
+class DiskCache:
+    """Content-addressed, crash-safe, verified on read, bounded with shared LRU eviction."""
+
+    def __init__(self, root: str | Path | None = None, limit_bytes: int | None = None):
         self.root = Path(root) if root is not None else default_cache_dir()
+        self.limit = int(limit_bytes) if limit_bytes is not None else default_cache_limit()
         self.dropped: list[str] = []  # keys of corrupt entries found and removed
+        self.evicted = 0  # entries this instance deleted to stay under the limit
+        self.written = 0  # entries this instance wrote
 
     def _path(self, key: str) -> Path:
         if not key.isalnum():
@@ -108,6 +198,11 @@ class DiskCache:
                 p.unlink()
             except OSError:
                 pass
+        else:
+            try:
+                os.utime(p)  # used now: the last to be evicted
+            except OSError:
+                pass  # evicted meanwhile by another process, or a read-only cache
         return value
 
     @staticmethod
@@ -129,11 +224,100 @@ class DiskCache:
             payload = data.encode(value)
         except data.CodecError:
             return False
+        size = _HEADER.size + len(payload)
+        if size > self.limit:
+            return False  # bigger than the whole cache: keep it out rather than flush everything
         p = self._path(key)
         p.parent.mkdir(parents=True, exist_ok=True)
         header = _HEADER.pack(MAGIC, hashlib.sha256(payload).digest(), len(payload))
         atomic_write_bytes(p, header + payload)
+        self.written += 1
+        self._after_write(p, size)
         return True
+
+    LOW_WATER = 0.9  # eviction after a write frees down to this share of the limit
+
+    def _after_write(self, just_written: Path, size: int) -> None:
+        u = _usage_of(self.root)
+        with u.lock:
+            now = time.monotonic()
+            if not u.stale(now):
+                u.total += size  # (or less, if it replaced an entry: rescanned soon)
+                if u.total <= self.limit:
+                    return
+            entries = self.scan()
+            done = time.monotonic()
+            u.total, u.scanned_at, u.scan_s = sum(e[1] for e in entries), done, done - now
+            if u.total > self.limit:
+                # down to the low-water mark, so that the next writes need no scan
+                u.total = self._evict(entries, u.total, int(self.limit * self.LOW_WATER), keep=just_written)
+
+    def scan(self) -> list[tuple[int, int, str]]:
+        """Every entry as ``(mtime_ns, size, path)``; files vanishing meanwhile are skipped."""
+        out: list[tuple[int, int, str]] = []
+        try:
+            shards = [d.path for d in os.scandir(self.root) if len(d.name) == 2 and d.is_dir()]
+        except OSError:
+            return out
+        for shard in shards:
+            try:
+                it = os.scandir(shard)
+            except OSError:
+                continue
+            with it:
+                for f in it:
+                    if f.name.endswith(".hgc") and not f.name.startswith("."):
+                        try:
+                            st = f.stat()
+                        except OSError:
+                            continue
+                        out.append((st.st_mtime_ns, st.st_size, f.path))
+        return out
+
+    def _evict(self, entries, total: int, limit: int, keep: Path | None = None) -> int:
+        keep_s = str(keep) if keep is not None else None
+        for _, size, path in sorted(entries):
+            if total <= limit:
+                break
+            if path == keep_s:
+                continue
+            try:
+                os.unlink(path)
+                self.evicted += 1
+            except FileNotFoundError:
+                pass  # another process evicted it first: gone either way
+            except OSError:
+                continue
+            total -= size
+        return total
+
+    def info(self) -> dict:
+        """``{"folder", "entries", "bytes", "limit"}`` as the folder stands now."""
+        entries = self.scan()
+        return {
+            "folder": str(self.root),
+            "entries": len(entries),
+            "bytes": sum(e[1] for e in entries),
+            "limit": self.limit,
+        }
+
+    def prune(self, limit_bytes: int | None = None) -> tuple[int, int]:
+        """Evict least recently used entries until the folder is under ``limit_bytes``
+        (default: this cache's limit). Returns (entries removed, bytes removed)."""
+        limit = self.limit if limit_bytes is None else int(limit_bytes)
+        entries = self.scan()
+        total = sum(e[1] for e in entries)
+        before = self.evicted
+        left = self._evict(entries, total, limit) if total > limit else total
+        u = _usage_of(self.root)
+        with u.lock:
+            u.total, u.scanned_at = left, time.monotonic()
+        return self.evicted - before, total - left
+
+    def clear(self) -> tuple[int, int]:
+        """Remove every entry (and old temporaries). Returns (entries removed, bytes removed)."""
+        self.sweep_temporaries()
+        return self.prune(0)
 
     def __contains__(self, key: str) -> bool:
         return self._path(key).exists()
@@ -142,8 +326,6 @@ class DiskCache:
         """Remove half-written entries a killed process left behind (``.*.tmp`` files
         older than ``older_than_s``: a younger one may be another run's write in
         progress). Returns how many were removed."""
-        import time
-
         if not self.root.is_dir():
             return 0
         cutoff = time.time() - older_than_s

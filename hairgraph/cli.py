@@ -1,4 +1,4 @@
-"""The ``hairgraph`` command line: run, validate, nodes, locks, sketch-template, editor, bench.
+"""The ``hairgraph`` command line: run, validate, nodes, locks, sketch-template, cache, editor, bench.
 
 This module owns the contract of docs/CONTRACTS.md: exit code 0 on success; 2 for bad input
 (an unreadable, invalid or unsafe file, a bad ``--set``), with one line on stderr naming
@@ -126,6 +126,7 @@ def cmd_run(args) -> int:
     from .evaluate import Evaluator
 
     g = _load_with_sets(args)
+    disk = None if args.no_cache else DiskCache(args.cache, limit_bytes=_cache_size(args))
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise InputError("--out names a file, not a folder", file=str(out))
@@ -133,7 +134,6 @@ def cmd_run(args) -> int:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as e:
         raise InputError(f"cannot create the output folder: {e.strerror or e}", file=str(out)) from None
-    disk = None if args.no_cache else DiskCache(args.cache)
     if disk is not None:
         disk.sweep_temporaries()  # what a run killed mid-write left: never read, only clutter
     executor = None
@@ -153,6 +153,8 @@ def cmd_run(args) -> int:
     finally:
         if executor is not None:
             executor.close()
+        if disk is not None and (disk.written or executor is not None):
+            disk.prune()  # one scan: under the limit whatever other runs (or workers) wrote meanwhile
     wall = time.perf_counter() - t0
     report = {
         "graph": str(args.file),
@@ -292,6 +294,45 @@ def cmd_sketch_template(args) -> int:
     return EXIT_OK
 
 
+def _cache_size(args) -> int | None:
+    """``--cache-size`` in bytes (None: ``HAIRGRAPH_CACHE_SIZE`` or the default)."""
+    from .cache import parse_size
+
+    raw = getattr(args, "cache_size", None)
+    if raw is None:
+        return None
+    try:
+        return parse_size(raw)
+    except ValueError as e:
+        raise InputError(f"--cache-size: {e}") from None
+
+
+def _mb(n: int) -> str:
+    return f"{n / 1e6:.1f} MB" if n < 10**9 else f"{n / 1e9:.2f} GB"
+
+
+def cmd_cache(args) -> int:
+    from .cache import DiskCache
+
+    disk = DiskCache(args.cache, limit_bytes=_cache_size(args))
+    if disk.root.exists() and not disk.root.is_dir():
+        raise InputError("--cache names a file, not a folder", file=str(disk.root))
+    if args.action == "info":
+        info = disk.info()
+        if args.json:
+            print(json.dumps(info, indent=2))
+        else:
+            print(f"{info['folder']}: {info['entries']} entries, {_mb(info['bytes'])} of a {_mb(info['limit'])} limit")
+        return EXIT_OK
+    removed, freed = disk.clear() if args.action == "clear" else disk.prune()
+    info = disk.info()
+    print(
+        f"{info['folder']}: removed {removed} entries ({_mb(freed)}); "
+        f"{info['entries']} left, {_mb(info['bytes'])} of a {_mb(info['limit'])} limit"
+    )
+    return EXIT_OK
+
+
 def cmd_editor(args) -> int:
     try:
         from .editor import main as editor_main  # noqa: F401
@@ -324,6 +365,12 @@ def build_parser() -> argparse.ArgumentParser:
     c = r.add_mutually_exclusive_group()
     c.add_argument("--cache", metavar="DIR", default=None, help="disk cache folder (default: the user cache dir)")
     c.add_argument("--no-cache", action="store_true", help="use no disk cache")
+    r.add_argument(
+        "--cache-size",
+        metavar="SIZE",
+        default=None,
+        help="disk cache limit, e.g. 500MB, 2GB, or bytes (default: $HAIRGRAPH_CACHE_SIZE or 4GiB)",
+    )
     s = r.add_mutually_exclusive_group()
     s.add_argument("--scheduler", metavar="ADDRESS", help="run chunks of work on this Dask scheduler (tcp://host:8786)")
     s.add_argument("--workers", type=int, metavar="N", help="run chunks of work on a local Dask cluster of N workers")
@@ -360,6 +407,20 @@ def build_parser() -> argparse.ArgumentParser:
     st.add_argument("--quiet", action="store_true", help="no summary line on stderr")
     graph_options(st)
     st.set_defaults(fn=cmd_sketch_template)
+
+    ca = sub.add_parser("cache", help="the disk cache: info, prune (to its limit), clear")
+    cas = ca.add_subparsers(dest="action", required=True, parser_class=_Parser)
+    cache_dir = {"metavar": "DIR", "default": None, "help": "disk cache folder (default: the user cache dir)"}
+    ci = cas.add_parser("info", help="entries, total bytes, the limit, the folder")
+    ci.add_argument("--cache", **cache_dir)
+    ci.add_argument("--cache-size", metavar="SIZE", default=None, help="the limit to show (default: as for run)")
+    ci.add_argument("--json", action="store_true", help='{"folder", "entries", "bytes", "limit"} on stdout')
+    cp = cas.add_parser("prune", help="evict least recently used entries down to the limit")
+    cp.add_argument("--cache", **cache_dir)
+    cp.add_argument("--cache-size", metavar="SIZE", default=None, help="the limit (default: as for run)")
+    cc = cas.add_parser("clear", help="remove every entry")
+    cc.add_argument("--cache", **cache_dir)
+    ca.set_defaults(fn=cmd_cache)
 
     e = sub.add_parser("editor", help="the Qt node editor")
     e.add_argument("file", nargs="?")

@@ -2,13 +2,19 @@
 
 from __future__ import annotations
 
+import hashlib
+import json
+import os
 import subprocess
 import sys
 import textwrap
+import time
 
 import numpy as np
+import pytest
 
-from hairgraph.cache import DiskCache
+from hairgraph.cache import DiskCache, parse_size
+from hairgraph.errors import InputError
 from hairgraph.evaluate import Evaluator
 from hairgraph.graph import Graph
 from tests.conftest import ROOT, cli_env
@@ -124,3 +130,168 @@ def test_half_written_entries_left_by_a_killed_run_are_swept(tmp_path):
     assert disk.sweep_temporaries() == 1
     assert not old.exists() and young.exists()  # a young one may be another run's write
     assert disk.get("cd" * 32) is not None
+
+
+# --- the bound: a size limit with least-recently-used eviction ---------------------------
+
+
+def _key(i: int) -> str:
+    return hashlib.sha256(str(i).encode()).hexdigest()
+
+
+def _value(i: int, n: int = 1000):
+    return {"v": np.full(n, float(i))}  # ~8 kB encoded
+
+
+def _total(root) -> int:
+    return sum(f.stat().st_size for f in root.rglob("*.hgc"))
+
+
+def test_parse_size_and_the_limit_from_the_environment(monkeypatch):
+    assert parse_size("500MB") == 500 * 10**6 and parse_size("2GB") == 2 * 10**9
+    assert parse_size("4GiB") == 4 << 30 and parse_size("1.5kib") == 1536 and parse_size("123") == 123
+    for bad in ("", "lots", "-1GB", "0", "2 parsecs", "1e9"):
+        with pytest.raises(ValueError):
+            parse_size(bad)
+    monkeypatch.delenv("HAIRGRAPH_CACHE_SIZE", raising=False)
+    assert DiskCache("x").limit == 4 << 30
+    monkeypatch.setenv("HAIRGRAPH_CACHE_SIZE", "10MB")
+    assert DiskCache("x").limit == 10**7 and DiskCache("x", limit_bytes=5).limit == 5
+    monkeypatch.setenv("HAIRGRAPH_CACHE_SIZE", "big")
+    with pytest.raises(InputError, match="HAIRGRAPH_CACHE_SIZE"):
+        DiskCache("x")
+
+
+def test_the_cache_never_exceeds_its_limit_after_writes(tmp_path):
+    limit = 50_000
+    disk = DiskCache(tmp_path / "c", limit_bytes=limit)
+    for i in range(40):
+        assert disk.put(_key(i), _value(i))
+        assert _total(tmp_path / "c") <= limit
+        assert disk.get(_key(i)) is not None  # never the entry just written
+    assert disk.evicted > 0 and disk.info()["entries"] == len(_entries(tmp_path / "c"))
+    # an entry bigger than the whole cache is kept out rather than flushing everything
+    assert not disk.put(_key(99), _value(99, n=10_000)) and _key(99) not in disk
+
+
+def test_eviction_takes_the_least_recently_used_first_and_a_read_keeps_an_entry(tmp_path):
+    root = tmp_path / "c"
+    disk = DiskCache(root, limit_bytes=10**9)
+    for i in range(6):
+        disk.put(_key(i), _value(i))
+    size = max(f.stat().st_size for f in _entries(root))
+    t = time.time() - 1000
+    for i in range(6):  # written long ago, 0 the oldest
+        p = root / _key(i)[:2] / f"{_key(i)}.hgc"
+        os.utime(p, (t + i, t + i))
+    assert disk.get(_key(0)) is not None  # read now: the most recently used of the six
+    disk2 = DiskCache(root, limit_bytes=6 * size + size // 2)  # room for six
+    disk2.put(_key(10), _value(10))
+    disk2.put(_key(11), _value(11))
+    by_use = [1, 2, 3, 4, 5, 0, 10, 11]  # least recently used first: 0 was read
+    left = [i for i in by_use if _key(i) in disk2]
+    assert left == by_use[-len(left) :] and 0 in left and 10 in left and 11 in left
+    assert 1 not in left and 2 not in left
+
+
+def test_prune_and_clear(tmp_path):
+    root = tmp_path / "c"
+    disk = DiskCache(root, limit_bytes=10**9)
+    for i in range(10):
+        disk.put(_key(i), _value(i))
+    total = _total(root)
+    removed, freed = disk.prune(total // 2)
+    assert removed >= 5 and _total(root) <= total // 2 and freed == total - _total(root)
+    assert disk.clear()[0] == 10 - removed and disk.info()["entries"] == 0 and _total(root) == 0
+    assert DiskCache(tmp_path / "none").info() == {
+        "folder": str(tmp_path / "none"),
+        "entries": 0,
+        "bytes": 0,
+        "limit": DiskCache(tmp_path / "none").limit,
+    }
+
+
+WRITER = textwrap.dedent(
+    """
+    import hashlib, sys
+    import numpy as np
+    from hairgraph.cache import DiskCache
+    disk = DiskCache(sys.argv[1], limit_bytes=int(sys.argv[2]))
+    for i in range(int(sys.argv[3])):
+        key = hashlib.sha256(f"{sys.argv[4]}-{i}".encode()).hexdigest()
+        assert disk.put(key, {"v": np.full(1000, float(i))})
+        other = hashlib.sha256(f"{sys.argv[5]}-{i // 2}".encode()).hexdigest()
+        got = disk.get(other)  # the other run's entries: present whole, or absent
+        assert got is None or np.array_equal(got["v"], np.full(1000, float(i // 2)))
+    disk.prune()
+    print(disk.evicted)
+    """
+)
+
+
+def test_two_concurrent_processes_share_one_small_cache(tmp_path):
+    root, limit = tmp_path / "c", 200_000  # ~24 entries of ~8 kB
+    procs = [
+        subprocess.Popen(
+            [sys.executable, "-c", WRITER, str(root), str(limit), "300", me, other],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+            env=cli_env(),
+            cwd=ROOT,
+        )
+        for me, other in (("a", "b"), ("b", "a"))
+    ]
+    for p in procs:
+        out, err = p.communicate(timeout=120)
+        assert p.returncode == 0, err
+        assert int(out) > 0  # each evicted
+    assert 0 < _total(root) <= limit
+    check = DiskCache(root, limit_bytes=limit)
+    files = _entries(root)
+    for f in files:
+        assert check.get(f.stem) is not None  # every remaining entry reads back verified
+    assert check.dropped == [] and not list(root.glob("??/.*.tmp"))
+
+
+def test_cache_commands_and_a_bad_size(run_cli, tmp_path):
+    root = tmp_path / "c"
+    disk = DiskCache(root, limit_bytes=10**9)
+    for i in range(10):
+        disk.put(_key(i), _value(i))
+    total = _total(root)
+    res = run_cli("cache", "info", "--cache", root, "--json")
+    assert res.returncode == 0, res.stderr
+    assert json.loads(res.stdout) == {"folder": str(root), "entries": 10, "bytes": total, "limit": 4 << 30}
+    res = run_cli("cache", "info", "--cache", root, HAIRGRAPH_CACHE_SIZE="1MB")
+    assert res.returncode == 0 and "10 entries" in res.stdout and "1.0 MB limit" in res.stdout
+    res = run_cli("cache", "prune", "--cache", root, "--cache-size", str(total // 2))
+    assert res.returncode == 0, res.stderr
+    assert "removed" in res.stdout and _total(root) <= total // 2
+    res = run_cli("cache", "clear", "--cache", root)
+    assert res.returncode == 0 and not _entries(root)
+    for args, env in (
+        (("cache", "prune", "--cache", root, "--cache-size", "lots"), {}),
+        (("cache", "info", "--cache", root), {"HAIRGRAPH_CACHE_SIZE": "-3GB"}),
+        (("run", tmp_path / "g.hgraph", "--cache-size", "12 parsecs"), {}),
+        (("cache", "shrink"), {}),
+    ):
+        res = run_cli(*args, **env)
+        assert res.returncode == 2 and len(res.stderr.strip().splitlines()) == 1, (args, res.stderr)
+        assert "Traceback" not in res.stderr
+
+
+def test_run_keeps_the_cache_under_cache_size(run_cli, registry, tmp_path):
+    from hairgraph.fileformat import save
+
+    g = Graph(registry)
+    g.add("test.source", "s", value=3.0, tag="s")
+    g.add("test.array", "arr", n=5000, tag="arr")
+    g.add("test.array", "arr2", n=4000, tag="arr2")
+    g.connect("s.out", "arr.x")
+    g.connect("s.out", "arr2.x")
+    save(g, tmp_path / "g.hgraph")
+    root = tmp_path / "c"
+    res = run_cli("run", tmp_path / "g.hgraph", "--out", tmp_path / "o", "--cache", root, "--cache-size", "45kB")
+    assert res.returncode == 0, res.stderr
+    assert 0 < _total(root) <= 45_000
