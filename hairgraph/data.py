@@ -14,11 +14,13 @@ from __future__ import annotations
 import dataclasses
 import io
 import json
+import zipfile
 from typing import Any
 
 import numpy as np
 
 WIRE_TYPES: dict[str, type] = {}
+COMPRESS_BYTES = 1 << 20  # uint8 arrays this large are deflated in the cache
 
 
 def wire(cls=None, *, name: str | None = None):
@@ -73,7 +75,17 @@ def encode(value: Any) -> bytes:
 
     header = json.dumps(enc(value), separators=(",", ":")).encode()
     buf = io.BytesIO()
-    np.savez(buf, __header__=np.frombuffer(header, dtype=np.uint8), **arrays)
+    # The .npz layout np.load reads (one .npy per array in a zip), written by hand so that
+    # only large 8-bit arrays (rendered images: flat cel colours, which deflate twenty-fold
+    # at zlib's fastest level) are compressed; float arrays barely compress and would only
+    # cost time.
+    with zipfile.ZipFile(buf, "w", allowZip64=True) as zf:
+        for name, arr in (("__header__", np.frombuffer(header, dtype=np.uint8)), *arrays.items()):
+            packed = arr.dtype == np.uint8 and arr.nbytes >= COMPRESS_BYTES
+            info = zipfile.ZipInfo(f"{name}.npy", date_time=(1980, 1, 1, 0, 0, 0))
+            info.compress_type = zipfile.ZIP_DEFLATED if packed else zipfile.ZIP_STORED
+            with zf.open(info, "w", force_zip64=True) as f:
+                np.lib.format.write_array(f, np.asanyarray(arr), allow_pickle=False)
     return buf.getvalue()
 
 

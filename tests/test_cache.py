@@ -295,3 +295,18 @@ def test_run_keeps_the_cache_under_cache_size(run_cli, registry, tmp_path):
     res = run_cli("run", tmp_path / "g.hgraph", "--out", tmp_path / "o", "--cache", root, "--cache-size", "45kB")
     assert res.returncode == 0, res.stderr
     assert 0 < _total(root) <= 45_000
+
+
+def test_rendered_images_are_stored_deflated_and_come_back_exact():
+    from hairgraph.data import decode, encode
+    from hairgraph.types import Frames
+
+    images = np.zeros((8, 180, 320, 3), np.uint8)  # flat cel colours, as render.toon draws
+    images[:, 40:120, 60:260] = (200, 120, 80)
+    images[:, 90:100] = (20, 20, 20)
+    frames = Frames(images, np.arange(16, dtype=np.int32) // 2, 24.0)
+    floats = np.random.default_rng(0).normal(size=(200, 1000))
+    blob = encode({"frames": frames, "floats": floats})
+    assert len(blob) < floats.nbytes + images.nbytes // 20  # the images deflated, the floats stored
+    back = decode(blob)
+    assert np.array_equal(back["frames"].images, images) and np.array_equal(back["floats"], floats)
