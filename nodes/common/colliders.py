@@ -151,6 +151,39 @@ def pose_clearance(clear: np.ndarray) -> np.ndarray:
     return out
 
 
+def push_onto_sphere(
+    p: np.ndarray, parent: np.ndarray, length: np.ndarray, colliders: Colliders, clear: np.ndarray, *, iterations=12
+) -> np.ndarray:
+    """Points kept on their spheres |x - parent| = length, moved out of the colliders.
+
+    p, parent: (B, 3) float64, head space; length, clear: (B,) float64 -> (B, 3) float64.
+    Each round pushes a point that is closer than its clearance out along the normal and
+    along the surface (a segment aimed straight into the head would otherwise be pushed
+    back along itself, then put back on its sphere where it was), then back onto its
+    sphere; the rounds converge as long as the segment is longer than the clearance it
+    must gain.
+    """
+    p = np.array(p, dtype=np.float64)
+    for _ in range(iterations):
+        dd, nn = colliders.signed_distance(p)
+        need = np.maximum(clear - dd, 0.0)
+        if not np.any(need > 1e-7):
+            break
+        v = p - parent
+        tang = v - (v * nn).sum(-1, keepdims=True) * nn
+        tn = np.linalg.norm(tang, axis=-1, keepdims=True)
+        side = np.cross(nn, np.where(np.abs(nn[:, :1]) < 0.9, [[1.0, 0.0, 0.0]], [[0.0, 0.0, 1.0]]))
+        tang = np.where(
+            tn > 0.05 * length[:, None],
+            tang / np.maximum(tn, 1e-300),
+            side / np.linalg.norm(side, axis=-1, keepdims=True),
+        )
+        p = p + need[:, None] * (nn + tang)
+        v = p - parent
+        p = parent + v * (length / np.maximum(np.linalg.norm(v, axis=-1), 1e-300))[:, None]
+    return p
+
+
 def keep_outside(
     points: np.ndarray, colliders: Colliders, clear: np.ndarray, *, iterations: int = 12
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -162,10 +195,8 @@ def keep_outside(
 
     Root to tip: each point is placed at its parent plus the segment's own direction
     (so the rest of the lock follows a pushed point rigidly, its shape kept); a point
-    closer than its clearance is pushed out along the collider's normal and along the
-    surface, and put back at the segment's length from its parent, a few times (the
-    pushes converge as long as the segment is longer than the clearance it must gain).
-    Points that need no push are returned bit for bit.
+    closer than its clearance goes through ``push_onto_sphere``. Points that need no push
+    are returned bit for bit.
     """
     pts = np.asarray(points, dtype=np.float64)
     shape = pts.shape
@@ -178,34 +209,13 @@ def keep_outside(
     shift = np.zeros((flat.shape[0], 3))  # how far the parent moved: the rest rides along
     for j in range(1, shape[-2]):
         cand = flat[:, j] + shift
-        d, n = colliders.signed_distance(cand)
+        d, _ = colliders.signed_distance(cand)
         bad = d < cl[:, j] - 1e-9
         if np.any(bad):
             idx = np.flatnonzero(bad)
-            p = cand[idx]
-            parent = out[idx, j - 1]
-            lj = length[idx, j - 1]
-            for _ in range(iterations):
-                dd, nn = colliders.signed_distance(p)
-                need = np.maximum(cl[idx, j] - dd, 0.0)
-                if not np.any(need > 1e-7):
-                    break
-                # push along the normal and along the surface: a segment aimed straight
-                # into the head would otherwise be pushed back along itself, then put
-                # back on its sphere where it was
-                v = p - parent
-                tang = v - (v * nn).sum(-1, keepdims=True) * nn
-                tn = np.linalg.norm(tang, axis=-1, keepdims=True)
-                side = np.cross(nn, np.where(np.abs(nn[:, :1]) < 0.9, [[1.0, 0.0, 0.0]], [[0.0, 0.0, 1.0]]))
-                tang = np.where(
-                    tn > 0.05 * lj[:, None],
-                    tang / np.maximum(tn, 1e-300),
-                    side / np.linalg.norm(side, axis=-1, keepdims=True),
-                )
-                p = p + need[:, None] * (nn + tang)
-                v = p - parent
-                p = parent + v * (lj / np.maximum(np.linalg.norm(v, axis=-1), 1e-300))[:, None]
-            cand[idx] = p
+            cand[idx] = push_onto_sphere(
+                cand[idx], out[idx, j - 1], length[idx, j - 1], colliders, cl[idx, j], iterations=iterations
+            )
             moved[idx, j] = True
         out[:, j] = cand
         shift = cand - flat[:, j]

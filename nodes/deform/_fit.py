@@ -24,6 +24,7 @@ from hairgraph.types import Camera, Colliders
 from hairgraph.types.sketch import segment_angles, wrap_angle
 
 from ..camera._pinhole import basis, focal_pixels, project
+from ..common.colliders import push_onto_sphere
 from ..match._project import resample_equal_arc
 
 OCCLUSION_SAMPLES = 24
@@ -111,18 +112,9 @@ def _candidates(p, ray, eye, length):
 
 
 def push_out(p: np.ndarray, parent: np.ndarray, length: np.ndarray, frame: HeadFrame, clear: np.ndarray):
-    """Points on the spheres |x - parent| = length moved out of the colliders along their
-    normals (in head space), back on their spheres after each push. (B, 3) -> (B, 3)."""
-    x = frame.to_head(p)
-    par = frame.to_head(parent)
-    for _ in range(8):
-        d, n = frame.colliders.signed_distance(x)
-        need = clear - d
-        if not np.any(need > 1e-7):
-            break
-        x = x + np.maximum(need, 0.0)[:, None] * n
-        v = x - par
-        x = par + v * (length / np.maximum(np.linalg.norm(v, axis=-1), 1e-300))[:, None]
+    """World points on the spheres |x - parent| = length moved out of the colliders
+    (``push_onto_sphere``, in head space). (B, 3) -> (B, 3) float64."""
+    x = push_onto_sphere(frame.to_head(p), frame.to_head(parent), length, frame.colliders, clear)
     return frame.to_world(x)
 
 
