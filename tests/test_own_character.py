@@ -13,6 +13,7 @@ import hairgraph
 from hairgraph.evaluate import Evaluator
 from tests.conftest import ROOT
 from tests.support import quality as q
+from tests.support.tools import load_tool
 
 SMALL = {  # a small database: the rules, not the look, are under test
     "impulses.grid_directions": 2,
@@ -66,19 +67,14 @@ def test_a_textured_glb_heads_colours_appear_in_the_rendered_frame(tmp_path):
     """A user's GLB head with a green base-colour texture: the key frame drawn by
     render.toon shows that green on the face (lit and in shadow), not the flat skin."""
     import dataclasses
-    import importlib.util
 
     from PIL import Image
 
-    spec = importlib.util.spec_from_file_location("make_user_head", ROOT / "tools" / "make_user_head.py")
-    maker = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(maker)
+    maker = load_tool("make_user_head")
     path = tmp_path / "head.glb"
     maker.write_user_head(path, texture=np.full((64, 64, 3), (40, 200, 60), np.uint8))
     g = wind_demo_on(path)
-    spec = importlib.util.spec_from_file_location("quality_report", ROOT / "tools" / "quality_report.py")
-    report = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(report)
+    report = load_tool("quality_report")
     head, shown = g.evaluate("head.head", "twos.held")
     assert head.texture is not None and head.uv is not None
     image = report.render_key_frames(g, shown, head, [0], full=False)[0]

@@ -15,7 +15,6 @@ a regression that turns good strokes into warned ones fails.
 from __future__ import annotations
 
 import dataclasses
-import importlib.util
 import json
 
 import numpy as np
@@ -25,10 +24,9 @@ import hairgraph
 from hairgraph.evaluate import Evaluator
 from tests.conftest import ROOT
 from tests.support import quality as q
+from tests.support.tools import load_tool
 
-spec = importlib.util.spec_from_file_location("quality_report", ROOT / "tools" / "quality_report.py")
-report = importlib.util.module_from_spec(spec)
-spec.loader.exec_module(report)
+report = load_tool("quality_report")
 
 # (graph, strokes deform.rbf may warn about): the shipped sketches that ask more than the
 # lock can do (see the closing note of issue 10 for which and why)
