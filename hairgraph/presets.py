@@ -142,9 +142,9 @@ def subgraph_node_type(doc: dict, name: str, registry: Registry) -> NodeType:
         params=params,
         wants_context=True,
         source=f"preset:{Path(name).name}",
+        content_hash=content_hash,  # part of the cache key: editing the preset dirties its nodes
+        preset_document=doc,
     )
-    nt.content_hash = content_hash  # part of the cache key: editing the preset dirties its nodes
-    nt.preset_document = doc
     return nt
 
 

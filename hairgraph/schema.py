@@ -258,9 +258,20 @@ class NodeType:
     fingerprint: Callable[..., Any] | None = None
     # Side-effect nodes (exports) always run when pulled and are never disk-cached.
     side_effect: bool = False
+    # Frame-aware nodes (per-frame work: meshes, drawings, exported frames) compute only
+    # the shot frames an evaluation asks for (``EvalContext.frames``); their cache key,
+    # and that of everything downstream, then names the frames.
+    frame_aware: bool = False
     # {from_type_version: fn(params) -> params}: how older saved params are upgraded.
     migrations: dict[int, Callable[[dict], dict]] = field(default_factory=dict)
     source: str = "builtin"
+    # A subgraph preset's node type: its document's digest, part of every cache key of its
+    # nodes (editing the preset dirties them); "" for a type declared in code, whose version
+    # says when its computation changed.
+    content_hash: str = ""
+    # The subgraph preset document (the parsed .hgpreset) the type was built from; None for
+    # a type declared in code.
+    preset_document: dict | None = None
 
     def describe(self) -> dict:
         return {
@@ -275,6 +286,7 @@ class NodeType:
             "outputs": [{"name": p.name, "type": type_name(p.type), "doc": p.doc} for p in self.outputs.values()],
             "params": [p.describe() for p in self.params.values()],
             "side_effect": self.side_effect,
+            "frame_aware": self.frame_aware,
             "source": self.source,
         }
 
@@ -294,6 +306,7 @@ def node(
     version: int = 1,
     category: str = "",
     side_effect: bool = False,
+    frame_aware: bool = False,
     migrations: dict[int, Callable[[dict], dict]] | None = None,
 ):
     """Class decorator: read the class's ``In``/``Out``/``Param`` attributes into a
@@ -340,6 +353,7 @@ def node(
             wants_context=wants_context,
             fingerprint=fp,
             side_effect=side_effect,
+            frame_aware=frame_aware,
             migrations=dict(migrations or {}),
             source=cls.__module__,
         )

@@ -128,3 +128,22 @@ def test_shipped_presets_load_and_a_graph_can_use_them(tmp_path):
     g2.add("hair.build_strands", "strands")
     g2.apply_preset("strands", "soft_hair")
     assert g2.get("strands.stiffness") == 0.012
+
+
+def test_subgraph_preset_fields_are_declared_on_the_node_type(registry, tmp_path):
+    import dataclasses
+
+    from hairgraph.schema import NodeType
+
+    declared = {f.name: f.default for f in dataclasses.fields(NodeType)}
+    assert declared["content_hash"] == "" and declared["preset_document"] is None
+    code = registry.get("test.add")
+    assert code.content_hash == "" and code.preset_document is None
+    _write(tmp_path, "plus.hgpreset", SUBGRAPH_PRESET)
+    registry.load_presets(tmp_path)
+    nt = registry.get("preset.plus_two_steps")
+    assert len(nt.content_hash) == 16 and nt.preset_document["type_id"] == "preset.plus_two_steps"
+    # editing the preset changes the hash (it is part of its nodes' cache keys)
+    _write(tmp_path, "plus.hgpreset", {**SUBGRAPH_PRESET, "doc": "edited"})
+    registry.load_presets(tmp_path)
+    assert registry.get("preset.plus_two_steps").content_hash != nt.content_hash

@@ -1,107 +1,97 @@
-"""Point queries against a head mesh, in plain numpy: closest points, normals, inside.
+"""Point queries against a head mesh: closest points and normals by trimesh, inside by winding numbers.
 
-This module owns the geometric questions the hair model asks of a head: where is the
-closest surface point to a lock root (and the smooth normal there), and is a point
-inside the head. trimesh answers both only with the optional ``rtree`` package, which
-hairgraph does not depend on; heads are small (a few thousand triangles) and the
-queries few (one per lock root, or a test's few hundred points), so a vectorised
-brute force over every triangle is fast enough and has no dependency.
+This module owns the geometric questions the hair model asks of a head: where is the closest
+surface point to a lock root (trimesh's rtree of triangles and its closest point on a
+triangle) and the smooth normal there (trimesh's vertex normals, interpolated by the
+point's barycentric coordinates), and is a point inside the head (generalised winding numbers, a
+vectorised brute force: heads are a few thousand triangles and the queries a test's few
+hundred points). Callers pass plain (vertices, faces) arrays; the trimesh object, its face
+normals, vertex normals and triangle tree are built once per distinct mesh and reused by
+the queries that follow (a retarget asks the same head a dozen times).
 """
 
 from __future__ import annotations
 
+import hashlib
+
 import numpy as np
+import trimesh
 
 __all__ = ["closest_points", "face_normals", "vertex_normals", "winding_numbers", "smooth_normals_at"]
 
 _CHUNK = 1_000_000  # points x triangles per block: bounds the temporaries to ~10 x 8 MB
+_MESHES: dict = {}  # content digest -> trimesh.Trimesh, the few heads of a session
+_MAX_MESHES = 8
+
+
+def _mesh(vertices: np.ndarray, faces: np.ndarray) -> trimesh.Trimesh:
+    """The trimesh of (V, 3) float64 vertices and (T, 3) int64 faces, cached by content (a copy:
+    the caller's arrays may change afterwards)."""
+    v = np.ascontiguousarray(vertices, dtype=np.float64)
+    f = np.ascontiguousarray(faces, dtype=np.int64)
+    key = hashlib.blake2b(v.tobytes() + b"|" + f.tobytes() + repr((v.shape, f.shape)).encode(), digest_size=16).digest()
+    mesh = _MESHES.get(key)
+    if mesh is None:
+        if len(_MESHES) >= _MAX_MESHES:
+            _MESHES.pop(next(iter(_MESHES)))
+        mesh = _MESHES[key] = trimesh.Trimesh(vertices=v.copy(), faces=f.copy(), process=False, validate=False)
+    return mesh
 
 
 def face_normals(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Unit face normals and face areas.
+    """Unit face normals and face areas (trimesh's ``face_normals`` and ``area_faces``).
 
     vertices: (V, 3) float64; faces: (T, 3) int64, counter-clockwise seen from outside
     returns: normals (T, 3) float64 (zero for degenerate faces), areas (T,) float64
     """
-    tri = vertices[faces]
-    cr = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
-    norm = np.linalg.norm(cr, axis=1)
-    safe = np.where(norm > 0, norm, 1.0)
-    return cr / safe[:, None] * (norm > 0)[:, None], 0.5 * norm
+    mesh = _mesh(vertices, faces)
+    return np.array(mesh.face_normals, dtype=np.float64), np.array(mesh.area_faces, dtype=np.float64)
 
 
 def vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    """Area-weighted unit vertex normals.
+    """Unit vertex normals, each face's normal weighted by its angle at the vertex (trimesh's).
 
+    vertices: (V, 3) float64; faces: (T, 3) int64
     returns: (V, 3) float64 (zero for a vertex used by no face)
     """
-    fn, area = face_normals(vertices, faces)
-    acc = np.zeros_like(vertices, dtype=np.float64)
-    w = fn * area[:, None]
-    for k in range(3):
-        np.add.at(acc, faces[:, k], w)
-    n = np.linalg.norm(acc, axis=1)
-    return acc / np.where(n > 0, n, 1.0)[:, None]
+    return np.array(_mesh(vertices, faces).vertex_normals, dtype=np.float64)
 
 
 def closest_points(
     vertices: np.ndarray, faces: np.ndarray, points: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """The closest point on a triangle mesh to each query point (Ericson's regions).
+    """The closest point on a triangle mesh to each query point.
+
+    trimesh finds each point's candidate triangles (``proximity.nearby_faces``: the rtree of
+    triangle boxes within the nearest vertex's distance) and the closest point on each
+    (``triangles.closest_point``); the nearest candidate is picked here. (trimesh's own
+    ``proximity.closest_point`` treats candidates whose squared distances differ by less than
+    its absolute ``tol.merge``, 1e-8 m^2, as ties and picks the one facing the point: at head
+    scale, where distances are millimetres, that can be a triangle micrometres farther.)
 
     vertices: (V, 3) float64; faces: (T, 3) int64; points: (P, 3) float64
     returns: closest (P, 3) float64, distance (P,) float64, face (P,) int64 (the
-        triangle holding the closest point), barycentric (P, 3) float64 in that triangle
+        triangle holding the closest point; of exact ties the lowest index), barycentric
+        (P, 3) float64 in that triangle
     """
     points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
-    tri = np.asarray(vertices, dtype=np.float64)[faces]
-    a, b, c = tri[:, 0], tri[:, 1], tri[:, 2]
-    n_p, n_t = len(points), len(tri)
-    out_pt = np.empty((n_p, 3))
-    out_d = np.empty(n_p)
-    out_f = np.empty(n_p, dtype=np.int64)
-    out_bc = np.empty((n_p, 3))
-    step = max(1, _CHUNK // max(n_t, 1))
-    ab, ac = b - a, c - a
-    for lo in range(0, n_p, step):
-        p = points[lo : lo + step, None, :]  # (p, 1, 3) against (T, 3)
-        ap, bp, cp = p - a, p - b, p - c
-        d1, d2 = (ab * ap).sum(-1), (ac * ap).sum(-1)
-        d3, d4 = (ab * bp).sum(-1), (ac * bp).sum(-1)
-        d5, d6 = (ab * cp).sum(-1), (ac * cp).sum(-1)
-        va, vb, vc = d3 * d6 - d5 * d4, d5 * d2 - d1 * d6, d1 * d4 - d3 * d2
-        with np.errstate(divide="ignore", invalid="ignore"):
-            denom = va + vb + vc
-            v = np.where(denom != 0, vb / denom, 0.0)
-            w = np.where(denom != 0, vc / denom, 0.0)
-            # Overwrite the interior answer region by region, in the reverse order of
-            # Ericson's tests, so the first test that holds wins.
-            m = (va <= 0) & ((d4 - d3) >= 0) & ((d5 - d6) >= 0)  # edge BC
-            t = (d4 - d3) / ((d4 - d3) + (d5 - d6))
-            v, w = np.where(m, 1 - t, v), np.where(m, t, w)
-            m = (vb <= 0) & (d2 >= 0) & (d6 <= 0)  # edge AC
-            t = d2 / (d2 - d6)
-            v, w = np.where(m, 0.0, v), np.where(m, t, w)
-            m = (d6 >= 0) & (d5 <= d6)  # vertex C
-            v, w = np.where(m, 0.0, v), np.where(m, 1.0, w)
-            m = (vc <= 0) & (d1 >= 0) & (d3 <= 0)  # edge AB
-            t = d1 / (d1 - d3)
-            v, w = np.where(m, t, v), np.where(m, 0.0, w)
-            m = (d3 >= 0) & (d4 <= d3)  # vertex B
-            v, w = np.where(m, 1.0, v), np.where(m, 0.0, w)
-            m = (d1 <= 0) & (d2 <= 0)  # vertex A
-            v, w = np.where(m, 0.0, v), np.where(m, 0.0, w)
-        v, w = np.nan_to_num(v), np.nan_to_num(w)
-        q = a + v[..., None] * ab + w[..., None] * ac  # (p, T, 3)
-        d2sum = ((q - p) ** 2).sum(-1)
-        best = np.argmin(d2sum, axis=1)
-        rows = np.arange(len(best))
-        out_pt[lo : lo + step] = q[rows, best]
-        out_d[lo : lo + step] = np.sqrt(d2sum[rows, best])
-        out_f[lo : lo + step] = best
-        vv, ww = v[rows, best], w[rows, best]
-        out_bc[lo : lo + step] = np.stack([1 - vv - ww, vv, ww], axis=1)
-    return out_pt, out_d, out_f, out_bc
+    if len(points) == 0:
+        return np.zeros((0, 3)), np.zeros(0), np.zeros(0, np.int64), np.zeros((0, 3))
+    mesh = _mesh(vertices, faces)
+    cands = trimesh.proximity.nearby_faces(mesh, points)
+    counts = np.array([len(c) for c in cands])
+    tri_id = np.concatenate(cands).astype(np.int64)
+    owner = np.repeat(np.arange(len(points)), counts)
+    triangles = mesh.triangles.view(np.ndarray)
+    on_tri = trimesh.triangles.closest_point(triangles[tri_id], points[owner])
+    d2 = ((on_tri - points[owner]) ** 2).sum(axis=1)
+    # per query point, the nearest candidate (then the lowest triangle index)
+    order = np.lexsort((tri_id, d2, owner))
+    best = order[np.concatenate([[0], np.cumsum(counts)[:-1]])]
+    face = tri_id[best]
+    closest = on_tri[best]
+    bary = trimesh.triangles.points_to_barycentric(triangles[face], closest)
+    return closest, np.sqrt(d2[best]), face, np.asarray(bary, np.float64)
 
 
 def smooth_normals_at(vertices: np.ndarray, faces: np.ndarray, face: np.ndarray, bary: np.ndarray) -> np.ndarray:
@@ -110,12 +100,13 @@ def smooth_normals_at(vertices: np.ndarray, faces: np.ndarray, face: np.ndarray,
     face: (P,) int64; bary: (P, 3) float64
     returns: (P, 3) float64 unit normals (the face normal where vertex normals cancel)
     """
-    vn = vertex_normals(vertices, faces)
+    mesh = _mesh(vertices, faces)
+    vn = np.asarray(mesh.vertex_normals, dtype=np.float64)
+    faces = np.asarray(faces, dtype=np.int64)
     n = (vn[faces[face]] * bary[:, :, None]).sum(axis=1)
     length = np.linalg.norm(n, axis=1)
-    fn, _ = face_normals(vertices, faces[face])
-    n = np.where(length[:, None] > 1e-9, n / np.where(length > 1e-9, length, 1.0)[:, None], fn)
-    return n
+    fn = np.asarray(mesh.face_normals, dtype=np.float64)[face]
+    return np.where(length[:, None] > 1e-9, n / np.where(length > 1e-9, length, 1.0)[:, None], fn)
 
 
 def winding_numbers(vertices: np.ndarray, faces: np.ndarray, points: np.ndarray) -> np.ndarray:

@@ -1,27 +1,34 @@
-"""Host wrapper of the OpenCL chain kernel (chain_aba.cl): packing, building, launching.
+"""Host wrapper of the OpenCL chain kernel (chain_aba.cl): its memory layout, packing, building, launching.
 
 This module owns everything between numpy and the device: device choice and the fp64
-check, building ``chain_aba.cl`` per (precision, lanes, links, features) and caching the
-program, packing the model and the forcing program into a structure-of-arrays layout
-(W chains per work item, one SIMD lane each, lanes innermost), and the frame loop: one
-kernel launch advances every chain by one frame (all its substeps) and writes that frame's
-joint state, world points, point velocities and boundary targets straight into the final
-(chain-major, float64 where the device has fp64) host arrays; the next frame's launch is
-queued before the progress callback runs for the previous one, so the device never waits
-on the host, and cancelling takes effect at the next frame. The rest of the per-frame output
-(head poses, the boundary springs) is assembled by ``_chain_model.assemble_result``, the same
-code as the numpy reference, so both backends differ only in the integration itself.
-A batch with colliders builds the kernel with its contact switches (``-DCONTACT=1``, the grid's
-size, the number of capsules) and gets each link's clearance in its parameters, the grid as a
-REAL buffer and the capsules, grid metadata and contact constants as a small one (``pack_colliders``);
-a batch without builds exactly the kernel it had before contact existed.
-pyopencl is imported softly: ``opencl_available()`` says whether there is a device.
+check; the kernel's memory layout, declared once as slot tables (``LINK_PARAMS``,
+``CHAIN_PARAMS``, ``LINK_STATE``, ``CHAIN_STATE``, ``CONSTS``, ``CAPSULE``, ``FRAME``) from which
+both the packing (``pack_lanes``, ``pack_consts``) and the kernel's offsets (``Layout.header``,
+``#define`` lines prepended to the source) are generated, so the .cl file names fields but never
+spells an offset; building ``chain_aba.cl`` per (precision, lanes, links, features) and caching
+the program; and the frame loop: the per-chain parameters and state in a structure-of-arrays
+layout (W chains per work item, one SIMD lane each, lanes innermost), the shared constants
+(time step, gravity, contact constants and capsules, then each frame's start, length and
+boundary-spring propagator) in one small buffer, and one kernel launch per frame that advances
+every chain by all its substeps and writes that frame's joint state, world points, point
+velocities and boundary targets straight into the final (chain-major, float64 where the device
+has fp64) host arrays; the next frame's launch is queued before the progress callback runs for
+the previous one, so the device never waits on the host, and cancelling takes effect at the next
+frame. The rest of the per-frame output (head poses, the boundary springs without their own
+state) is assembled by ``_chain_model.assemble_result``, the same code as the numpy reference,
+so both backends differ only in the integration itself. Features a batch lacks (forcing, a head
+move, boundary lines and their springs, contact with a grid or capsules) are compiled out and
+their slots left out of the layout, so a batch without contact runs exactly the kernel it had
+before contact existed. pyopencl is imported softly: ``opencl_available()`` says whether there
+is a device.
 """
 
 from __future__ import annotations
 
 import os
 import time
+from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -30,17 +37,15 @@ from ._chain_model import (
     ChainBatch,
     ChainDrive,
     SimResult,
+    State,
     assemble_result,
     boundary_propagator,
     check_run,
-    check_state,
     initial_boundary_targets,
     qconj,
 )
 
 _KERNEL = Path(__file__).with_name("chain_aba.cl")
-_NPL = 12
-_NPC = 26
 _CTX: dict = {}
 _PROGRAMS: dict = {}
 last_build_seconds = 0.0  # wall time of the most recent program build (0 when cached)
@@ -103,6 +108,249 @@ def _has_fp64(device) -> bool:
     return bool(device.double_fp_config)
 
 
+# ---------------------------------------------------------------------------------------
+# the kernel's memory layout: one set of slot tables, read by the packing below and by the
+# kernel (as the #defines ``Layout.header`` generates); the .cl file spells no offset of its own
+# ---------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Slot:
+    """One named field of a kernel buffer.
+
+    name: the kernel's name after the block's prefix (``PL_LEN``, ``PC_ROOT``, ``C_DT``);
+    width: number of values, or a function of the build's ``dims`` (``L``, ``ncaps``);
+    only: the build feature it exists in ("contact", "sdf", "boundary", "spring"), None: always;
+    value: the host's source, ``value(model, drive, state)`` -> (B, L) / (B, L, width) float64
+    for a link block, (B,) / (B, width) float64 for a chain block (None: set by the host code).
+    """
+
+    name: str
+    width: int | Callable[[dict], int]
+    doc: str
+    only: str | None = None
+    value: Callable | None = None
+
+
+# per link, in each chain's parameters (derived on the host in float64, then cast to REAL)
+LINK_PARAMS = (
+    Slot("LEN", 1, "link length l, m", value=lambda m, d, s: m.link_lengths),
+    Slot("M", 1, "mass m, kg", value=lambda m, d, s: m.masses),
+    Slot("AXX", 1, "Ixx + m (l/2)^2: rigid inertia about the joint, link axes",
+         value=lambda m, d, s: m.inertias[..., 0] + m.masses * (0.5 * m.link_lengths) ** 2),
+    Slot("AYY", 1, "Iyy", value=lambda m, d, s: m.inertias[..., 1]),
+    Slot("AZZ", 1, "Izz + m (l/2)^2", value=lambda m, d, s: m.inertias[..., 2] + m.masses * (0.5 * m.link_lengths) ** 2),
+    Slot("K", 1, "joint spring k, N m / rad", value=lambda m, d, s: m.stiffness),
+    Slot("C", 1, "joint damping c, N m s / rad", value=lambda m, d, s: m.damping),
+    Slot("RX", 4, "conj(rest) x, y, z, w", value=lambda m, d, s: qconj(m.rest_rotations)),
+    Slot("WT", 1, "link weight of the push force", value=lambda m, d, s: d.link_weights),
+    Slot("CLR", 1, "clearance of the link's distal point, m", "contact", lambda m, d, s: m.clearance[:, 1:]),
+)  # fmt: skip
+# per chain, after the NL * NPL link block
+CHAIN_PARAMS = (
+    Slot("ROOT", 3, "root position, head space, m", value=lambda m, d, s: m.root_positions),
+    Slot("FORCE", 3, "push force at link weight 1, N", value=lambda m, d, s: d.force),
+    Slot("WIND", 3, "wind velocity, m/s", value=lambda m, d, s: d.wind_velocity),
+    Slot("DRAG", 1, "drag, kg/s", value=lambda m, d, s: d.drag),
+    Slot("START", 1, "impulse start, s", value=lambda m, d, s: d.start),
+    Slot("DUR", 1, "impulse duration, s", value=lambda m, d, s: d.duration),
+    Slot("GAMP", 1, "gust amplitude", value=lambda m, d, s: d.gust_amplitude),
+    Slot("GFREQ", 1, "gust angular frequency 2 pi f, rad/s", value=lambda m, d, s: 2.0 * np.pi * d.gust_frequency),
+    Slot("GPHASE", 1, "gust phase, rad", value=lambda m, d, s: d.gust_phase),
+    Slot("HROT", 3, "head rotation vector, rad", value=lambda m, d, s: d.head_rotation),
+    Slot("HTRANS", 3, "head translation, m", value=lambda m, d, s: d.head_translation),
+    Slot("PIVOT", 3, "head pivot, m", value=lambda m, d, s: d.head_pivot),
+    Slot("HSTART", 1, "head move start, s", value=lambda m, d, s: d.head_start),
+    Slot("HDUR", 1, "head move duration, s (1 where none)",
+         value=lambda m, d, s: np.where(d.head_duration > 0, d.head_duration, 1.0)),
+    Slot("BOFF", lambda n: 6 * (n["L"] + 1), "boundary offsets (L+1, 2, 3), link frames, m", "boundary",
+         lambda m, d, s: m.boundary_offsets.reshape(m.n_chains, -1)),
+)  # fmt: skip
+# per link, in each chain's state (read and written by every launch)
+LINK_STATE = (
+    Slot("Q", 4, "joint rotation x, y, z, w", value=lambda m, d, s: s.q),
+    Slot("W", 3, "joint angular velocity, child frame, rad/s", value=lambda m, d, s: s.omega),
+)
+# per chain, after the NL * NSL link block: the boundary springs, (L+1) * 6 values each
+_NB6 = lambda n: 6 * (n["L"] + 1)  # noqa: E731
+CHAIN_STATE = (
+    Slot("BE", _NB6, "boundary offset from its target e, m", "spring", lambda m, d, s: np.zeros((m.n_chains, 1))),
+    Slot("BDE", _NB6, "its rate e', m/s", "spring", lambda m, d, s: np.zeros((m.n_chains, 1))),
+    Slot("BPREV", _NB6, "the previous frame's target, m", "spring",
+         lambda m, d, s: initial_boundary_targets(m, d, s.q).reshape(m.n_chains, -1)),
+    Slot("BRATE", _NB6, "the previous frame's target rate, m/s", "spring", lambda m, d, s: np.zeros((m.n_chains, 1))),
+)  # fmt: skip
+# shared by every chain (scalars, not lanes): the run, the contact constants, the capsules, then
+# one FRAME row per frame
+CONSTS = (
+    Slot("DT", 1, "time step, s"),
+    Slot("GRAV", 3, "gravity, head space, m/s^2"),
+    Slot("SDF_ORIGIN", 3, "the grid's node (0, 0, 0), head space, m", "sdf"),
+    Slot("SDF_ICELL", 1, "1 / cell, 1/m", "sdf"),
+    Slot("SDF_CELL", 1, "cell, m", "sdf"),
+    Slot("KC", 1, "contact stiffness per unit link mass, 1/s^2", "contact"),
+    Slot("CC", 1, "contact damping per unit link mass, 1/s", "contact"),
+    Slot("CAPS", lambda n: n["ncaps"] * n["cap_size"], "the capsules, CAP_SIZE values each", "contact"),
+)
+CAPSULE = (
+    Slot("A", 3, "end a, head space, m"),
+    Slot("AB", 3, "b - a, m"),
+    Slot("IAB2", 1, "1 / |b - a|^2 (0 for a sphere), 1/m^2"),
+    Slot("R", 1, "radius, m"),
+)
+FRAME = (
+    Slot("T0", 1, "the frame's start time, s"),
+    Slot("H", 1, "the frame's length, s"),
+    Slot("P", 4, "the boundary spring's propagator over H, row major (p00, p01, p10, p11)"),
+)
+
+# block: (slots, prefix of each offset, name of the block's size)
+_BLOCKS = {
+    "link_params": (LINK_PARAMS, "PL_", "NPL"),
+    "chain_params": (CHAIN_PARAMS, "PC_", "NPC"),
+    "link_state": (LINK_STATE, "SL_", "NSL"),
+    "chain_state": (CHAIN_STATE, "SC_", "NSC"),
+    "capsule": (CAPSULE, "CAP_", "CAP_SIZE"),
+    "frame": (FRAME, "FR_", "FR_SIZE"),
+    "consts": (CONSTS, "C_", "C_FRAMES"),
+}
+
+
+@dataclass(frozen=True)
+class Layout:
+    """Offsets of every buffer field for one build: features (the set of "contact", "sdf",
+    "boundary", "spring" it has), L links, ncaps capsules.
+
+    ``block(name)``: {slot name: (offset, width)} of the slots present in that block (a key of
+    ``_BLOCKS``); ``size(name)``: the block's length in values. Chain g's parameter p lives at params[(g * NPARAM + p) * W + lane]
+    with NPARAM = L * NPL + NPC (link i's slot at i * NPL + PL_x, the chain slots from L * NPL),
+    the state likewise with NSTATE = L * NSL + NSC.
+    """
+
+    L: int
+    features: frozenset
+    ncaps: int = 0
+
+    def _dims(self) -> dict:
+        return {"L": self.L, "ncaps": self.ncaps, "cap_size": sum(s.width for s in CAPSULE)}
+
+    def block(self, name: str) -> dict:
+        slots = _BLOCKS[name][0]
+        out, off, dims = {}, 0, self._dims()
+        for s in slots:
+            if s.only is not None and s.only not in self.features:
+                continue
+            w = s.width(dims) if callable(s.width) else s.width
+            out[s.name] = (off, w)
+            off += w
+        return out
+
+    def size(self, name: str) -> int:
+        return sum(w for _, w in self.block(name).values())
+
+    @property
+    def n_params(self) -> int:
+        return self.L * self.size("link_params") + self.size("chain_params")
+
+    @property
+    def n_state(self) -> int:
+        return self.L * self.size("link_state") + self.size("chain_state")
+
+    def defines(self) -> dict:
+        """Every offset and size as the kernel's name -> int."""
+        out = {}
+        for name, (_, prefix, count) in _BLOCKS.items():
+            for s, (off, _w) in self.block(name).items():
+                out[prefix + s] = off
+            out[count] = self.size(name)
+        out["NPARAM"], out["NSTATE"] = self.n_params, self.n_state
+        return out
+
+    def header(self) -> str:
+        """The generated #define lines the kernel is built with (prepended to chain_aba.cl)."""
+        lines = ["// generated by _aba_opencl.Layout from its slot tables: do not edit"]
+        for name, (slots, prefix, count) in _BLOCKS.items():
+            docs = {slot.name: slot.doc for slot in slots}
+            for field, (off, w) in self.block(name).items():
+                lines.append(f"#define {prefix}{field} {off}  // ({w}) {docs[field]}")
+            lines.append(f"#define {count} {self.size(name)}")
+        lines += [f"#define NPARAM {self.n_params}", f"#define NSTATE {self.n_state}"]
+        return "\n".join(lines) + "\n"
+
+
+def pack_lanes(layout: Layout, link: str, chain: str, model, drive, state, lanes: int, dtype) -> np.ndarray:
+    """One per-chain buffer (params or state) in the kernel's layout, from the blocks' value functions.
+
+    -> (G, L * n_link + n_chain, lanes) array of dtype, G = ceil(B / lanes), lanes innermost;
+    written slot by slot straight into the lane layout (no (B, N) float64 intermediate); the
+    padding lanes of the last group repeat the last chain.
+    """
+    B, L = model.n_chains, model.n_links
+    G = -(-B // lanes)
+    lb, cb = layout.block(link), layout.block(chain)
+    nl = layout.size(link)
+    c0 = L * nl
+    out = np.empty((G, c0 + layout.size(chain), lanes), dtype=dtype)
+    idx = None if G * lanes == B else np.minimum(np.arange(G * lanes), B - 1)
+
+    def lanes_of(a):  # (B, ...) -> (G, lanes, ...)
+        a = np.asarray(a)
+        return (a if idx is None else a[idx]).reshape((G, lanes) + a.shape[1:])
+
+    slots = {s.name: s for s in _BLOCKS[link][0] + _BLOCKS[chain][0]}
+    for name, (f, w) in lb.items():  # (B, L) or (B, L, w) -> link i's slot f + nl * i
+        a = lanes_of(slots[name].value(model, drive, state))
+        for k in range(w):
+            out[:, f + k : c0 : nl, :] = (a if a.ndim == 3 else a[..., k]).transpose(0, 2, 1)
+    for name, (f, w) in cb.items():  # (B,) or (B, w) -> c0 + f ...
+        a = lanes_of(slots[name].value(model, drive, state))
+        if a.ndim == 2:
+            out[:, c0 + f, :] = a
+        else:  # a width-1 source broadcasts (the zero blocks)
+            out[:, c0 + f : c0 + f + w, :] = np.broadcast_to(a, (G, lanes, w)).transpose(0, 2, 1)
+    return out
+
+
+def pack_consts(layout: Layout, model: ChainBatch, dt: float, frames: np.ndarray, dtype) -> np.ndarray:
+    """The shared scalars: CONSTS then one FRAME row per frame.
+
+    frames: (F, FR_SIZE) float64, each frame's T0, H, P (4). -> (C_FRAMES + F * FR_SIZE,) array of dtype.
+    """
+    cb, capb = layout.block("consts"), layout.block("capsule")
+    out = np.zeros(layout.size("consts") + frames.size)
+
+    def put(name, v, base=0, block=cb):
+        f, w = block[name]
+        out[base + f : base + f + w] = v
+
+    put("DT", dt)
+    put("GRAV", model.gravity)
+    if "contact" in layout.features:
+        c = model.colliders
+        if c.has_sdf:
+            put("SDF_ORIGIN", c.sdf_origin)
+            put("SDF_ICELL", 1.0 / c.sdf_cell)
+            put("SDF_CELL", c.sdf_cell)
+        put("KC", model.contact_stiffness)
+        put("CC", model.contact_damping)
+        ncap = layout.size("capsule")
+        for k, cap in enumerate(np.asarray(c.capsules, dtype=np.float64).reshape(-1, 7)):
+            a, ab = cap[:3], cap[3:6] - cap[:3]
+            den = float(ab @ ab)
+            base = cb["CAPS"][0] + k * ncap
+            put("A", a, base, capb)
+            put("AB", ab, base, capb)
+            put("IAB2", 1.0 / den if den > 0.0 else 0.0, base, capb)
+            put("R", cap[6], base, capb)
+    out[layout.size("consts") :] = frames.reshape(-1)
+    return out.astype(dtype)
+
+
+# ---------------------------------------------------------------------------------------
+# building and launching
+# ---------------------------------------------------------------------------------------
+
+
 def _program(
     ctx,
     device,
@@ -116,7 +364,7 @@ def _program(
     spring: bool = False,
     contact: tuple | None = None,
 ):
-    """contact: None, or (grid shape (NX, NY, NZ) or None, number of capsules)."""
+    """The built program and its Layout. contact: None, or (grid shape (NX, NY, NZ) or None, number of capsules)."""
     import pyopencl as cl
 
     global last_build_seconds
@@ -148,138 +396,52 @@ def _program(
         opts.append("-cl-denorms-are-zero")
     if out64:
         opts.append("-DOUT_FP64")
+    features = {"boundary"} if boundary else set()
+    if boundary and spring:
+        features.add("spring")
+    if contact is not None:
+        features.add("contact")
+        if contact[0] is not None:
+            features.add("sdf")
+    layout = Layout(n_links, frozenset(features), 0 if contact is None else int(contact[1]))
     t = time.perf_counter()
-    prog = cl.Program(ctx, _KERNEL.read_text()).build(options=opts)
+    prog = cl.Program(ctx, layout.header() + _KERNEL.read_text()).build(options=opts)
     last_build_seconds = time.perf_counter() - t
-    _PROGRAMS[key] = prog
-    return prog
-
-
-def pack_params(model: ChainBatch, drive: ChainDrive, lanes: int, dtype) -> np.ndarray:
-    """Model and drive in the kernel's layout. -> (G, NL*NPL+26, lanes) array of dtype, G = ceil(B/lanes),
-    NPL = 12, or 13 with contact (the clearance of each link's distal point).
-
-    Written field by field straight into the lane layout (no (B, N) float64 intermediate);
-    the padding lanes of the last group repeat the last chain.
-    """
-    B, L = model.n_chains, model.n_links
-    G = -(-B // lanes)
-    npl = _NPL + int(model.has_contact)
-    out = np.empty((G, L * npl + _NPC, lanes), dtype=dtype)
-    idx = None if G * lanes == B else np.minimum(np.arange(G * lanes), B - 1)
-
-    def lanes_of(a):  # (B, ...) -> (G, lanes, ...)
-        a = np.asarray(a)
-        return (a if idx is None else a[idx]).reshape((G, lanes) + a.shape[1:])
-
-    def link(f, a):  # a: (B, L) -> params f + NPL * i
-        out[:, f : L * npl : npl, :] = lanes_of(a).transpose(0, 2, 1)
-
-    half2 = (0.5 * model.link_lengths) ** 2
-    link(0, model.link_lengths)
-    link(1, model.masses)
-    link(2, model.inertias[..., 0] + model.masses * half2)
-    link(3, model.inertias[..., 1])
-    link(4, model.inertias[..., 2] + model.masses * half2)
-    link(5, model.stiffness)
-    link(6, model.damping)
-    rc = qconj(model.rest_rotations)
-    for k in range(4):
-        link(7 + k, rc[..., k])
-    link(11, drive.link_weights)
-    if model.has_contact:
-        link(12, model.clearance[:, 1:])  # link i carries point i+1
-    c0 = L * npl
-
-    def chain(f, a):  # a: (B,) or (B, n) -> params c0 + f ...
-        a = lanes_of(a)
-        if a.ndim == 2:
-            out[:, c0 + f, :] = a
-        else:
-            out[:, c0 + f : c0 + f + a.shape[2], :] = a.transpose(0, 2, 1)
-
-    chain(0, model.root_positions)
-    chain(3, drive.force)
-    chain(6, drive.wind_velocity)
-    chain(9, drive.drag)
-    chain(10, drive.start)
-    chain(11, drive.duration)
-    chain(12, drive.gust_amplitude)
-    chain(13, 2.0 * np.pi * drive.gust_frequency)
-    chain(14, drive.gust_phase)
-    chain(15, drive.head_rotation)
-    chain(18, drive.head_translation)
-    chain(21, drive.head_pivot)
-    chain(24, drive.head_start)
-    chain(25, np.where(drive.head_duration > 0, drive.head_duration, 1.0))
-    return out
-
-
-def pack_colliders(model: ChainBatch, dtype) -> tuple[np.ndarray, np.ndarray]:
-    """The contact constants and solids for the kernel.
-
-    -> col (8 + 8 C,) of dtype: grid origin (3), 1 / cell, cell, kc, cc, 0, then per capsule
-    a (3), b - a (3), 1 / |b - a|^2 (0 for a sphere), radius; and sdf (NX*NY*NZ,) of dtype,
-    the grid in C order (a single 0 without a grid).
-    """
-    c = model.colliders
-    caps = np.asarray(c.capsules, dtype=np.float64).reshape(-1, 7)
-    col = np.zeros(8 + 8 * len(caps))
-    if c.has_sdf:
-        col[0:3] = c.sdf_origin
-        col[3] = 1.0 / c.sdf_cell
-        col[4] = c.sdf_cell
-    col[5], col[6] = model.contact_stiffness, model.contact_damping
-    for k, cap in enumerate(caps):
-        a, ab = cap[:3], cap[3:6] - cap[:3]
-        den = float(ab @ ab)
-        col[8 + 8 * k : 16 + 8 * k] = [*a, *ab, 1.0 / den if den > 0.0 else 0.0, cap[6]]
-    sdf = np.ascontiguousarray(c.sdf, dtype=dtype).reshape(-1) if c.has_sdf else np.zeros(1, dtype)
-    return col.astype(dtype), sdf
-
-
-def _to_lanes(flat: np.ndarray, lanes: int, dtype) -> np.ndarray:
-    """(B, N) -> (G, N, lanes), padding with copies of the last chain."""
-    B = flat.shape[0]
-    G = -(-B // lanes)
-    pad = G * lanes - B
-    if pad:
-        flat = np.concatenate([flat, np.repeat(flat[-1:], pad, axis=0)], axis=0)
-    return np.ascontiguousarray(flat.reshape(G, lanes, -1).transpose(0, 2, 1), dtype=dtype)
+    _PROGRAMS[key] = (prog, layout)
+    return prog, layout
 
 
 def simulate_opencl(
     model: ChainBatch,
     drive: ChainDrive,
-    q0: np.ndarray,
-    omega0: np.ndarray,
+    state: State,
     *,
     dt: float,
     steps_per_frame: int,
     n_frames: int,
-    precision: str = "float32",
+    scheme: str = "euler",
     progress=None,
+    precision: str = "float32",
     device=None,
     lanes: int | None = None,
-    scheme: str = "euler",
 ) -> SimResult:
-    """The batch advanced on an OpenCL device; same contract as ``simulate_reference``.
+    """The batch advanced on an OpenCL device (``_chain_model.Simulate``, as ``simulate_reference``).
 
-    q0: (B, L, 4) float64, omega0: (B, L, 3) float64; precision "float32" or "float64" (the
-    device must support fp64); lanes: chains per work item (SIMD lanes), default 16 for
-    float32 and 8 for float64 (one AVX-512 register either way); device: a pyopencl Device,
-    default ``default_device()``; scheme: "euler" (MuJoCo's Euler, HC16) or "midpoint" (no
-    energy drift, twice the cost), as ``_aba_reference.step``. progress(fraction) is called as
-    each frame completes (the next one already queued) and may raise to cancel. Returns a
-    SimResult with float64 arrays (computed in `precision`); every chain's bits are independent
-    of the other chains in the batch (chunked runs give the same bits as one run).
+    state: the State at t = 0 (q (B, L, 4) float64, omega (B, L, 3) float64); precision
+    "float32" or "float64" (the device must support fp64); lanes: chains per work item (SIMD
+    lanes), default 16 for float32 and 8 for float64 (one AVX-512 register either way); device:
+    a pyopencl Device, default ``default_device()``; scheme: "euler" (MuJoCo's Euler, HC16) or
+    "midpoint" (no energy drift, twice the cost), as ``_aba_reference.step``. progress(fraction)
+    is called as each frame completes (the next one already queued) and may raise to cancel.
+    Returns a SimResult with float64 arrays (computed in `precision`); every chain's bits are
+    independent of the other chains in the batch (chunked runs give the same bits as one run).
     """
     import pyopencl as cl
 
     if scheme not in ("euler", "midpoint"):
         raise ValueError(f"scheme: expected 'euler' or 'midpoint', got {scheme!r}")
     check_run(model, drive, dt, steps_per_frame, n_frames)
-    q, om = check_state(model, q0, omega0)
+    start = state.checked(model)
     if precision not in ("float32", "float64"):
         raise ValueError(f"precision: expected 'float32' or 'float64', got {precision!r}")
     device = device or default_device()
@@ -300,18 +462,38 @@ def simulate_opencl(
         cm = model.colliders
         contact = (tuple(int(n) for n in cm.sdf.shape) if cm.has_sdf else None, cm.n_capsules)
     ctx, queue = _context(device)
-    prog = _program(ctx, device, real, lanes, L, forcing, head, scheme == "midpoint", boundary, spring, contact)
+    prog, layout = _program(ctx, device, real, lanes, L, forcing, head, scheme == "midpoint", boundary, spring, contact)
     kernel = cl.Kernel(prog, "chain_steps")
 
-    params = pack_params(model, drive, lanes, dtype)
-    state = _to_lanes(np.concatenate([q, om], axis=2).reshape(B, L * 7), lanes, dtype)
-    G = state.shape[0]
+    # each frame's start, length and spring propagator, before the device is busy (the same H repeats)
+    F = n_frames
+    times = (np.arange(F) + 1.0) * steps_per_frame * dt
+    Hs = np.diff(times, prepend=0.0)
+    frames = np.zeros((F, layout.size("frame")))
+    frames[:, layout.block("frame")["T0"][0]] = np.arange(F) * steps_per_frame * dt
+    frames[:, layout.block("frame")["H"][0]] = Hs
+    p0 = layout.block("frame")["P"][0]
+    props: dict = {}
+    for f, H in enumerate(Hs):
+        if spring and H not in props:
+            props[H] = boundary_propagator(model.boundary_stiffness, model.boundary_damping, H)
+        frames[f, p0 : p0 + 4] = props.get(H, np.eye(2)).reshape(4)
+
     mf = cl.mem_flags
-    d_params = cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=params)
-    d_state = cl.Buffer(ctx, mf.READ_WRITE | mf.COPY_HOST_PTR, hostbuf=state)
+
+    def device_copy(a, flags=mf.READ_ONLY):
+        return cl.Buffer(ctx, flags | mf.COPY_HOST_PTR, hostbuf=a)
+
+    d_params = device_copy(pack_lanes(layout, "link_params", "chain_params", model, drive, start, lanes, dtype))
+    d_state = device_copy(
+        pack_lanes(layout, "link_state", "chain_state", model, drive, start, lanes, dtype), mf.READ_WRITE
+    )
+    d_consts = device_copy(pack_consts(layout, model, dt, frames, dtype))
+    sdf = np.ascontiguousarray(model.colliders.sdf, dtype=dtype).reshape(-1) if "sdf" in layout.features else None
+    d_sdf = device_copy(sdf) if sdf is not None else cl.Buffer(ctx, mf.READ_ONLY, 64)
+    G = -(-B // lanes)
     # the final host arrays, written by the kernel in place (zero copy on a CPU device)
     odt = np.float64 if _has_fp64(device) else np.float32
-    F = n_frames
     host = {
         "pts": np.empty((B, F, L + 1, 3), odt),
         "vel": np.empty((B, F, L + 1, 3), odt),
@@ -320,69 +502,13 @@ def simulate_opencl(
     }
     if boundary:
         host["bnd"] = np.empty((B, F, L + 1, 2, 3), odt)
-        boff = _to_lanes(model.boundary_offsets.reshape(B, -1), lanes, dtype)
-        d_boff = cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=boff)
-    else:
-        d_boff = cl.Buffer(ctx, mf.READ_ONLY, 64)
-    if spring:  # e, e', previous target, its rate; the targets at t = 0 from the host
-        nb = (L + 1) * 6
-        sp0 = np.zeros((B, 4 * nb))
-        sp0[:, 2 * nb : 3 * nb] = initial_boundary_targets(model, drive, q).reshape(B, nb)
-        d_bsp = cl.Buffer(ctx, mf.READ_WRITE | mf.COPY_HOST_PTR, hostbuf=_to_lanes(sp0, lanes, dtype))
-    else:
-        d_bsp = cl.Buffer(ctx, mf.READ_WRITE, 64)
-    if contact is not None:
-        col, sdf = pack_colliders(model, dtype)
-        d_col = cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=col)
-        d_sdf = cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=sdf)
-    else:
-        d_col = d_sdf = cl.Buffer(ctx, mf.READ_ONLY, 64)
     bufs = {k: cl.Buffer(ctx, mf.WRITE_ONLY | mf.USE_HOST_PTR, hostbuf=v) for k, v in host.items()}
     d_bnd = bufs.get("bnd", cl.Buffer(ctx, mf.WRITE_ONLY, 64))
-    g = model.gravity.astype(dtype)
-    times = (np.arange(n_frames) + 1.0) * steps_per_frame * dt
-
-    # every frame's length and spring propagator, before the device is busy (the same H repeats)
-    Hs = np.diff(times, prepend=0.0)
-    props: dict = {}
-    if spring:
-        for H in Hs:
-            if H not in props:
-                props[H] = boundary_propagator(model.boundary_stiffness, model.boundary_damping, H)
 
     def launch(f):
-        H = Hs[f]
-        P = props.get(H, np.eye(2))
-        return kernel(
-            queue,
-            (G,),
-            (1,),
-            d_params,
-            dtype(f * steps_per_frame * dt),
-            dtype(dt),
-            np.int32(steps_per_frame),
-            g[0],
-            g[1],
-            g[2],
-            d_state,
-            np.int32(f),
-            np.int32(F),
-            np.int32(B),
-            bufs["pts"],
-            bufs["vel"],
-            bufs["q"],
-            bufs["w"],
-            d_boff,
-            d_bnd,
-            d_bsp,
-            dtype(H),
-            dtype(P[0, 0]),
-            dtype(P[0, 1]),
-            dtype(P[1, 0]),
-            dtype(P[1, 1]),
-            d_col,
-            d_sdf,
-        )
+        run = cl.cltypes.make_int4(f, steps_per_frame, F, B)  # frame, substeps, frames, chains
+        args = (d_params, d_consts, d_state, d_sdf, bufs["pts"], bufs["vel"], bufs["q"], bufs["w"], d_bnd, run)
+        return kernel(queue, (G,), (1,), *args)
 
     try:
         ev = launch(0)
@@ -411,7 +537,7 @@ def simulate_opencl(
     return assemble_result(
         model,
         drive,
-        q,
+        start.q,
         host["q"],
         host["w"],
         times,

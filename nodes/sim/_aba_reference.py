@@ -3,9 +3,10 @@
 This module owns the reference dynamics that every other backend is tested against and
 falls back to: ``forward_dynamics`` (ABA, O(L) per chain, vectorised over chains with loops
 over links only, float64) and ``simulate_reference`` (the HC16 time stepping: semi-implicit
-Euler with implicit joint damping). Spatial vectors are (angular, linear) in each link's own
-frame at its joint (Featherstone's body coordinates); the root frame is a prescribed moving
-base (the head), and gravity enters as the base acceleration (a_0 = a_base - g).
+Euler with implicit joint damping; the ``_chain_model.Simulate`` signature). Spatial vectors
+are (angular, linear) in each link's own frame at its joint (Featherstone's body coordinates);
+the root frame is a prescribed moving base (the head), and gravity enters as the base
+acceleration (a_0 = a_base - g).
 
 Implicit damping, exactly as MuJoCo's Euler integrator: ``(M + dt C) vdot = f(q, v) - C v``
 where f holds gravity, springs, external and velocity-product forces, i.e. the damping force
@@ -26,9 +27,9 @@ from ._chain_model import (
     ChainBatch,
     ChainDrive,
     SimResult,
+    State,
     assemble_result,
     check_run,
-    check_state,
     contact_link_forces,
     drive_scalars,
     head_base_state,
@@ -231,18 +232,17 @@ def step(
 def simulate_reference(
     model: ChainBatch,
     drive: ChainDrive,
-    q0: np.ndarray,
-    omega0: np.ndarray,
+    state: State,
     *,
     dt: float,
     steps_per_frame: int,
     n_frames: int,
-    progress=None,
     scheme: str = "euler",
+    progress=None,
 ) -> SimResult:
-    """Advance the batch n_frames * steps_per_frame steps of dt seconds, in float64.
+    """Advance the batch n_frames * steps_per_frame steps of dt seconds, in float64 (``Simulate``).
 
-    q0: (B, L, 4) float64, omega0: (B, L, 3) float64, the state at t = 0.
+    state: the State at t = 0 (q (B, L, 4) float64, omega (B, L, 3) float64).
     scheme: "euler" (default, MuJoCo's Euler integrator, HC16) or "midpoint" (velocity-product
     terms at the midpoint velocity: no energy drift, twice the cost); see ``step``.
     progress: callable(fraction in (0, 1]) called after each frame; it may raise to cancel.
@@ -251,8 +251,8 @@ def simulate_reference(
     if scheme not in SCHEMES:
         raise ValueError(f"scheme: expected one of {SCHEMES}, got {scheme!r}")
     check_run(model, drive, dt, steps_per_frame, n_frames)
-    q, om = check_state(model, q0, omega0)
-    q0c = q.copy()
+    start = state.checked(model)
+    q, om = start.q, start.omega
     B, L = model.n_chains, model.n_links
     qf = np.empty((B, n_frames, L, 4))
     wf = np.empty((B, n_frames, L, 3))
@@ -267,4 +267,4 @@ def simulate_reference(
         qf[:, f], wf[:, f], times[f] = q, om, n * dt
         if progress is not None:
             progress((f + 1) / n_frames)
-    return assemble_result(model, drive, q0c, qf, wf, times)
+    return assemble_result(model, drive, start.q, qf, wf, times)

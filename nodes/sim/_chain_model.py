@@ -4,7 +4,8 @@ This module owns what the numpy reference (``_aba_reference``) and the OpenCL ke
 (``_aba_opencl``) must agree on and that is not the dynamics itself: the frozen static model
 ``ChainBatch`` (B chains of L links with ball joints), the per-chain forcing program
 ``ChainDrive`` (impulse forces, wind with gusts and drag, a prescribed head move that drives
-the chain roots as a moving base), the ``SimResult`` container, quaternion helpers,
+the chain roots as a moving base), the joint ``State`` (q, omega) an integrator advances, the
+``Simulate`` signature both integrators implement, the ``SimResult`` container, quaternion helpers,
 forward kinematics, the styled equilibrium (spring rest poses that make the animator's pose
 a static equilibrium), the up-front stability check, and the per-frame output assembly
 (world points, point velocities, head pose, boundary lines), which both backends share so
@@ -23,7 +24,9 @@ term by term), and ``check_stability`` also bounds the contact spring and damper
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, fields
+from typing import Protocol
 
 import numpy as np
 
@@ -379,6 +382,74 @@ class SimResult:
     omega: np.ndarray | None = None
     times: np.ndarray | None = None
 
+    def state(self, frame: int = -1) -> State:
+        """The joint state at the end of ``frame`` (default the last), to continue the run from."""
+        return State(self.q[:, frame], self.omega[:, frame])
+
+
+@dataclass(frozen=True)
+class State:
+    """The joint state of a batch at one instant: what an integrator advances (Warp's ``State``).
+
+    q: (B, L, 4) float64, unit quaternions (x, y, z, w), joint i's rotation of link i's frame
+        relative to its parent's (child coordinates to parent coordinates)
+    omega: (B, L, 3) float64, rad/s, joint i's relative angular velocity in the child frame
+
+    The model (``ChainBatch``) and the forcing (``ChainDrive``) stay apart, as Warp's ``Model``
+    and control do: one model can be run from many states. Built as given; ``checked`` is the
+    validated, normalised copy every ``simulate`` starts from.
+    """
+
+    q: np.ndarray
+    omega: np.ndarray
+
+    @classmethod
+    def at_rest(cls, q: np.ndarray) -> State:
+        """q (B, L, 4) float64 with every joint still (omega zero)."""
+        q = np.asarray(q, dtype=np.float64)
+        return cls(q, np.zeros(q.shape[:-1] + (3,)))
+
+    def subset(self, idx) -> State:
+        """The chains idx (an index array or slice), as ``ChainBatch.subset``."""
+        return State(self.q[idx], self.omega[idx])
+
+    def checked(self, model: ChainBatch) -> State:
+        """This state validated against model: float64, C-contiguous, q normalised.
+
+        Raises ValueError naming the field (q0 or omega0: the start of a run) and what is wrong.
+        """
+        q = np.ascontiguousarray(_check_q(model, self.q, "q0"))
+        om = np.asarray(self.omega, dtype=np.float64)
+        if om.shape != (model.n_chains, model.n_links, 3):
+            raise ValueError(f"omega0: expected shape {(model.n_chains, model.n_links, 3)}, got {om.shape}")
+        if not np.all(np.isfinite(om)):
+            raise ValueError("omega0: non-finite values")
+        return State(q, np.ascontiguousarray(om))
+
+
+class Simulate(Protocol):
+    """The one signature every integrator implements (``_aba_reference.simulate_reference``,
+    ``_aba_opencl.simulate_opencl``; ``_simulate.simulate`` picks one by name).
+
+    Advances ``state`` (at t = 0) by n_frames * steps_per_frame steps of dt seconds under
+    ``drive``; scheme "euler" (MuJoCo's semi-implicit Euler) or "midpoint"; progress(fraction)
+    is called after each frame and may raise to cancel; backend options (precision, device,
+    lanes) are keywords of their own. Returns the SimResult of F = n_frames frames, float64.
+    """
+
+    def __call__(
+        self,
+        model: ChainBatch,
+        drive: ChainDrive,
+        state: State,
+        *,
+        dt: float,
+        steps_per_frame: int,
+        n_frames: int,
+        scheme: str = "euler",
+        progress: Callable[[float], None] | None = None,
+    ) -> SimResult: ...
+
 
 # ---------------------------------------------------------------------------------------
 # forcing programs
@@ -594,9 +665,6 @@ def check_stability(model: ChainBatch, dt: float) -> None:
             f"{c_eff[b, i, 0] / 2:.3g} N m s/rad cannot be integrated at dt = {dt:.4g} s "
             f"({why}); use a smaller dt, softer springs or more damping"
         )
-    bk = model.boundary_stiffness
-    if model.boundary_offsets is not None and bk < 0:
-        raise ValueError("boundary_stiffness must be >= 0")
     check_contact_stability(model, dt)
 
 
@@ -670,17 +738,6 @@ def check_contact_stability(model: ChainBatch, dt: float) -> None:
             f"{dt:.4g} s give dt^2 kc r + 2 dt cc r = {lhs:.3g} > {limit:.3g} (chain {b}, link {i}: the distal "
             f"point's mass ratio r = {r:.3g}); use {hint}, or a smaller dt"
         )
-
-
-def check_state(model: ChainBatch, q0, omega0) -> tuple[np.ndarray, np.ndarray]:
-    """Validated initial state. -> q0 (B, L, 4), omega0 (B, L, 3) float64."""
-    q0 = _check_q(model, q0, "q0")
-    om = np.asarray(omega0, dtype=np.float64)
-    if om.shape != (model.n_chains, model.n_links, 3):
-        raise ValueError(f"omega0: expected shape {(model.n_chains, model.n_links, 3)}, got {om.shape}")
-    if not np.all(np.isfinite(om)):
-        raise ValueError("omega0: non-finite values")
-    return np.ascontiguousarray(q0), np.ascontiguousarray(om)
 
 
 def check_run(model: ChainBatch, drive: ChainDrive, dt, steps_per_frame, n_frames) -> None:

@@ -24,6 +24,7 @@ from ._chain_model import (
     CONTACT_STIFFNESS,
     ChainBatch,
     ChainDrive,
+    State,
     equilibrium_rest_rotations,
     styled_state,
 )
@@ -44,13 +45,13 @@ def batch_model(
     contact: bool = True,
     contact_stiffness: float = CONTACT_STIFFNESS,
     contact_damping: float = CONTACT_DAMPING,
-) -> tuple[ChainBatch, np.ndarray]:
+) -> tuple[ChainBatch, State]:
     """The (design, lock) chains, design-major: chain b = d * K + k.
 
     contact: collide with ``hair.colliders`` (when the model has any) at each point's
     ``hair.clearance`` (zeros when the model has none), with the given stiffness (1/s^2)
     and damping (1/s) per unit link mass; False: no contact, whatever the model carries.
-    returns: the ChainBatch, and q0: (D*K, L, 4) float64, the styled start state
+    returns: the ChainBatch, and the styled start State at rest (q (D*K, L, 4) float64, omega zeros)
     """
     K, L = hair.n_locks, hair.n_links
 
@@ -90,7 +91,7 @@ def batch_model(
         boundary_damping=base.boundary_damping,
         **contact_fields(hair, n_designs, contact, contact_stiffness, contact_damping),
     )
-    return model, tile(q_style)
+    return model, State.at_rest(tile(q_style))
 
 
 def contact_fields(hair: HairModel, n_designs: int, contact: bool, stiffness: float, damping: float) -> dict:

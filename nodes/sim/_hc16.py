@@ -24,7 +24,7 @@ import numpy as np
 
 from hairgraph.types import Colliders
 
-from ._chain_model import ChainBatch, ChainDrive, link_points, qexp
+from ._chain_model import ChainBatch, ChainDrive, State, link_points, qexp
 
 DT = 1.0 / 1200.0
 STEPS_PER_FRAME = 50
@@ -33,7 +33,8 @@ N_LINKS = 16
 
 
 def hc16_batch(B: int = 8192):
-    """The HC16 batch. -> (model ChainBatch, drive ChainDrive.none, q0 (B,16,4), omega0 (B,16,3))."""
+    """The HC16 batch. -> (model ChainBatch, drive ChainDrive.none, state State: q (B, 16, 4)
+    float64, omega (B, 16, 3) float64 zeros)."""
     L = N_LINKS
     ll = np.full((B, L), 0.02)
     m = np.full((B, L), 2e-4)
@@ -53,7 +54,7 @@ def hc16_batch(B: int = 8192):
     theta = np.pi / 2 - (np.pi / 6) * (np.arange(B) % 7) / 6
     q0 = rest.copy()
     q0[:, 0] = qexp(np.stack([np.zeros(B), np.zeros(B), theta], -1))
-    return model, ChainDrive.none(B, L), q0, np.zeros((B, L, 3))
+    return model, ChainDrive.none(B, L), State.at_rest(q0)
 
 
 # The contact variant's sphere (centre (3) m, radius m), head space: below and ahead of the
@@ -66,12 +67,12 @@ CONTACT_SPHERE = ((0.2, -0.32, 0.0), 0.15)
 def hc16_contact_batch(B: int = 8192):
     """HC16 with contact: the same chains and start states, falling onto CONTACT_SPHERE
     (clearance 0, the default contact stiffness and damping). -> as ``hc16_batch``."""
-    model, drive, q0, w0 = hc16_batch(B)
+    model, drive, state = hc16_batch(B)
     c, r = CONTACT_SPHERE
     ball = Colliders(
         np.zeros((0, 0, 0), np.float32), np.zeros(3), 1.0, np.array([[*c, *c, r]], dtype=np.float64), ("ball",)
     )
-    return ChainBatch(**{**model.__dict__, "colliders": ball}), drive, q0, w0
+    return ChainBatch(**{**model.__dict__, "colliders": ball}), drive, state
 
 
 def chain_mjcf(model: ChainBatch, b: int, dt: float) -> str:
@@ -140,9 +141,9 @@ def run_hc16(repeats: int = 3, chains: int = 8192, save=None) -> dict:
     save: a path or None; writes the float64 kernel's (chains, 5, 17, 3) points as .npy.
     """
     from . import _aba_opencl as aocl
-    from ._aba_reference import simulate_reference
+    from ._simulate import simulate
 
-    model, drive, q0, w0 = hc16_batch(chains)
+    model, drive, state = hc16_batch(chains)
     contact_model = hc16_contact_batch(chains)[0]
     n_steps = STEPS_PER_FRAME * N_FRAMES
     kw = dict(dt=DT, steps_per_frame=STEPS_PER_FRAME, n_frames=N_FRAMES)
@@ -160,8 +161,8 @@ def run_hc16(repeats: int = 3, chains: int = 8192, save=None) -> dict:
         for key, prec, mdl in runs:
             t = time.perf_counter()
             # first call: program build + the device's per-size specialisation, timed apart
-            aocl.simulate_opencl(
-                mdl, drive, q0, w0, dt=DT, steps_per_frame=1, n_frames=1, precision=prec, device=device
+            simulate(
+                mdl, drive, state, backend="opencl", dt=DT, steps_per_frame=1, n_frames=1, precision=prec, device=device
             )
             compile_s[key] = time.perf_counter() - t
         # the variants interleaved, repeat by repeat: on a shared machine the load drifts, and
@@ -170,7 +171,7 @@ def run_hc16(repeats: int = 3, chains: int = 8192, save=None) -> dict:
         for _ in range(repeats):
             for key, prec, mdl in runs:
                 t = time.perf_counter()
-                res = aocl.simulate_opencl(mdl, drive, q0, w0, precision=prec, device=device, **kw)
+                res = simulate(mdl, drive, state, backend="opencl", precision=prec, device=device, **kw)
                 times[key].append(time.perf_counter() - t)
                 pts[key] = res.points
         for key, prec, mdl in runs:
@@ -195,8 +196,14 @@ def run_hc16(repeats: int = 3, chains: int = 8192, save=None) -> dict:
     times = []
     for _ in range(max(1, min(repeats, 2))):
         t = time.perf_counter()
-        simulate_reference(
-            model.subset(sub), drive.subset(sub), q0[sub], w0[sub], dt=DT, steps_per_frame=ns, n_frames=1
+        simulate(
+            model.subset(sub),
+            drive.subset(sub),
+            state.subset(sub),
+            backend="numpy",
+            dt=DT,
+            steps_per_frame=ns,
+            n_frames=1,
         )
         times.append(time.perf_counter() - t)
     s = statistics.median(times)
@@ -214,7 +221,7 @@ def run_hc16(repeats: int = 3, chains: int = 8192, save=None) -> dict:
         mb = min(512, chains)
         times = []
         for _ in range(repeats):
-            qm, s = mujoco_rollout(model.subset(slice(0, mb)), q0[:mb], n_steps, DT, threads=2)
+            qm, s = mujoco_rollout(model.subset(slice(0, mb)), state.q[:mb], n_steps, DT, threads=2)
             times.append(s)
         s = statistics.median(times)
         results["mujoco"] = {

@@ -12,6 +12,7 @@ from hairgraph.types import HairModel, ImpulseDesigns, MotionDB
 
 from ._chain_model import CONTACT_DAMPING, CONTACT_STIFFNESS, check_stability
 from ._database import batch_drive, batch_model, cut_units, estimate_bytes, unit_starts
+from ._simulate import simulate
 
 FPS = 24.0
 MEMORY_LIMIT_BYTES = 16 << 30
@@ -94,7 +95,7 @@ class SimBatch:
             if not np.all(np.isfinite(getattr(model, name))):
                 raise NodeInputError(f"hair model: non-finite {name}")
         _refuse_extreme_forces(impulses, model)
-        chains, q0 = batch_model(
+        chains, start = batch_model(
             model,
             D,
             contact=bool(contact),
@@ -125,7 +126,7 @@ class SimBatch:
             {
                 "model": chains.subset(np.arange(a * K, b * K)),
                 "drive": drive.subset(np.arange(a * K, b * K)),
-                "q0": q0[a * K : b * K],
+                "state": start.subset(np.arange(a * K, b * K)),
                 "dt": dt,
                 "steps": steps,
                 "n_frames": n_frames,
@@ -174,29 +175,25 @@ def _refuse_extreme_forces(impulses: ImpulseDesigns, model: HairModel) -> None:
 def simulate_chunk(chunk: dict) -> dict:
     """One chunk of designs, simulated (module-level so a Dask worker can run it).
 
-    chunk: model (ChainBatch), drive (ChainDrive), q0 (C, L, 4) float64, dt, steps,
-        n_frames, backend ("opencl" | "numpy"), precision
+    chunk: model (ChainBatch), drive (ChainDrive), state (State: q (C, L, 4) float64, omega
+        (C, L, 3) float64, the styled start at rest), dt, steps, n_frames, backend ("opencl" |
+        "numpy"), precision, scheme
     returns: points, velocities (C, N, L+1, 3), boundary (C, N, L+1, 2, 3), head_pose
         (C, N, 4, 4), float64 arrays; the same bits whichever process runs it
     """
-    model, drive, q0 = chunk["model"], chunk["drive"], chunk["q0"]
     kwargs = {
         "dt": chunk["dt"],
         "steps_per_frame": chunk["steps"],
         "n_frames": chunk["n_frames"],
         "scheme": chunk.get("scheme", "euler"),
     }
-    omega0 = np.zeros(q0.shape[:-1] + (3,))
+    backend = chunk["backend"]
+    precision = chunk["precision"] if backend == "opencl" else "float64"
     try:
         with np.errstate(over="ignore", invalid="ignore"):  # divergence is reported, not warned
-            if chunk["backend"] == "opencl":
-                from ._aba_opencl import simulate_opencl
-
-                sim = simulate_opencl(model, drive, q0, omega0, precision=chunk["precision"], **kwargs)
-            else:
-                from ._aba_reference import simulate_reference
-
-                sim = simulate_reference(model, drive, q0, omega0, **kwargs)
+            sim = simulate(
+                chunk["model"], chunk["drive"], chunk["state"], backend=backend, precision=precision, **kwargs
+            )
     except ValueError as e:
         raise NodeInputError(f"simulation failed: {e}") from None
     boundary = sim.boundary if sim.boundary is not None else np.repeat(sim.points[:, :, :, None], 2, axis=3)

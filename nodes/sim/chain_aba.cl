@@ -9,14 +9,19 @@
 //   targets) -DBSPRING=0|1 (and their springs); float builds add -cl-denorms-are-zero
 //   -DCONTACT=0|1 (head collision, see below) -DCONTACT_SDF=0|1 (a head grid of
 //   SDF_NX x SDF_NY x SDF_NZ nodes) -DNCAPS=<capsule colliders>
+// Memory layout: every offset (PL_*, PC_*, SL_*, SC_*, C_*, CAP_*, FR_* and the sizes NPL, NPC,
+// NSL, NSC, NPARAM, NSTATE, C_FRAMES, CAP_SIZE, FR_SIZE) is a #define generated from the slot
+// tables of _aba_opencl.py (Layout.header, prepended to this file); a slot of a feature the build
+// lacks is not defined at all. Per chain (structure of arrays, lanes innermost: chains grouped W
+// at a time), group g's parameter p is at params[(g*NPARAM + p)*W + lane] (link i's slot x at
+// p = i*NPL + PL_x, the chain's slots from NL*NPL on) and its state value s at
+// state[(g*NSTATE + s)*W + lane] (link i's q and omega at i*NSL + SL_Q / SL_W, the boundary
+// springs' state from NL*NSL on). Shared by all chains, consts holds the scalars C_* (time step,
+// gravity, the grid's origin and cell, the contact constants, the capsules, CAP_SIZE values each)
+// and from C_FRAMES one row of FR_SIZE values per frame (its start time, length and the boundary
+// springs' propagator). sdf is the head grid (REAL, x-major as numpy's C order).
 // Contact (as _chain_model.contact_link_forces): a penalty force at each link's distal point,
-// head space, summed over the grid and the capsules; col holds the grid's origin (3), 1/cell,
-// cell, kc, cc, one unused, then from col[8] 8 values per capsule: a (3), b - a (3),
-// 1/|b - a|^2 (0: a sphere), radius;
-// sdf is the grid (REAL, x-major as numpy's C order); each link's clearance is PL_CLR.
-// Layout (structure of arrays, lanes innermost): chains are grouped W at a time; group g's
-// parameter p is at params[(g*NPARAM + p)*W + lane], its state value s at
-// state[(g*NSTATE + s)*W + lane]. The state is q (x,y,z,w) then omega (3) for every link.
+// head space, summed over the grid and the capsules, each link's point PL_CLR outside.
 // The outputs are written straight into the host's final (chain-major) arrays, see chain_steps.
 // Math as in _aba_reference.py: spatial vectors (angular, linear) in body coordinates, the
 // head as a moving base with gravity folded into its acceleration, implicit joint damping
@@ -48,40 +53,9 @@
 #endif
 #define K(x) ((REAL)(x))
 
-// per-link parameters (derived on the host, in float64, then cast)
-#define PL_LEN 0   // link length l
-#define PL_M 1     // mass m
-#define PL_AXX 2   // Ixx + m (l/2)^2: rigid inertia about the joint, link axes
-#define PL_AYY 3   // Iyy
-#define PL_AZZ 4   // Izz + m (l/2)^2
-#define PL_K 5     // spring k
-#define PL_C 6     // damping c
-#define PL_RX 7    // conj(rest) x,y,z,w
-#define PL_WT 11   // link weight of the push force
 #ifndef CONTACT
 #define CONTACT 0
 #endif
-#define PL_CLR 12  // clearance of the link's distal point (CONTACT only)
-#define NPL (12 + CONTACT)
-// per-chain parameters, after the NL*NPL link block
-#define PC_ROOT 0   // root position (3), head space
-#define PC_FORCE 3  // (3)
-#define PC_WIND 6   // (3)
-#define PC_DRAG 9
-#define PC_START 10
-#define PC_DUR 11
-#define PC_GAMP 12
-#define PC_GFREQ 13 // 2 pi f
-#define PC_GPHASE 14
-#define PC_HROT 15  // (3)
-#define PC_HTRANS 18 // (3)
-#define PC_PIVOT 21  // (3)
-#define PC_HSTART 24
-#define PC_HDUR 25
-#define NPC 26
-#define NPARAM (NL * NPL + NPC)
-#define NSTATE (NL * 7)
-#define NOUT (6 * (NL + 1))
 
 typedef struct { V x, y, z; } V3;
 typedef struct { V x, y, z, w; } V4;
@@ -309,14 +283,15 @@ inline V gather(__global const REAL* restrict sdf, const VIDX k) {
 #endif
 }
 // the grid's distance and normalised trilinear gradient: Colliders.sdf_distance, term by term
-inline V sdf_part(__global const REAL* restrict sdf, __global const REAL* restrict col, const V3 p, V3* n) {
-    const REAL ic = col[3];
-    const V gx = (p.x - col[0]) * ic, gy = (p.y - col[1]) * ic, gz = (p.z - col[2]) * ic;
+inline V sdf_part(__global const REAL* restrict sdf, __global const REAL* restrict cs, const V3 p, V3* n) {
+    const REAL ic = cs[C_SDF_ICELL];
+    __global const REAL* o = cs + C_SDF_ORIGIN;
+    const V gx = (p.x - o[0]) * ic, gy = (p.y - o[1]) * ic, gz = (p.z - o[2]) * ic;
 #define CLAMP_(g, hi) SEL(SEL(g, (V)K(0), g < K(0)), (V)K(hi), g > K(hi))
     const V cx = CLAMP_(gx, SDF_NX - 1), cy = CLAMP_(gy, SDF_NY - 1), cz = CLAMP_(gz, SDF_NZ - 1);
 #undef CLAMP_
     const V ox = gx - cx, oy = gy - cy, oz = gz - cz;
-    const V outside = sqrt(ox * ox + oy * oy + oz * oz) * col[4];
+    const V outside = sqrt(ox * ox + oy * oy + oz * oz) * cs[C_SDF_CELL];
     // floor of a value >= 0 is its truncation; the last cell holds the upper face
     VIDX ix = CVT_I(cx), iy = CVT_I(cy), iz = CVT_I(cz);
     ix = SEL(ix, (VIDX)(SDF_NX - 2), ix > SDF_NX - 2);
@@ -346,18 +321,18 @@ inline V sdf_part(__global const REAL* restrict sdf, __global const REAL* restri
     return d + outside;
 }
 #endif
-// capsule c of col: signed distance and outward normal (Colliders.capsule_distance)
-inline V capsule_part(__global const REAL* restrict col, const int c, const V3 p, V3* n) {
-    __global const REAL* cp = col + 8 + 8 * c;
-    const V3 ab = v3((V)cp[3], (V)cp[4], (V)cp[5]);
-    const V3 pa = v3(p.x - cp[0], p.y - cp[1], p.z - cp[2]);
-    V t = dot3(pa, ab) * cp[6];
+// capsule c of the consts: signed distance and outward normal (Colliders.capsule_distance)
+inline V capsule_part(__global const REAL* restrict cs, const int c, const V3 p, V3* n) {
+    __global const REAL* cp = cs + C_CAPS + CAP_SIZE * c;
+    const V3 ab = v3((V)cp[CAP_AB], (V)cp[CAP_AB + 1], (V)cp[CAP_AB + 2]);
+    const V3 pa = v3(p.x - cp[CAP_A], p.y - cp[CAP_A + 1], p.z - cp[CAP_A + 2]);
+    V t = dot3(pa, ab) * cp[CAP_IAB2];
     t = SEL(SEL(t, (V)K(0), t < K(0)), (V)K(1), t > K(1));
     const V3 rel = sub3(pa, scl3(t, ab));
     V dist = sqrt(dot3(rel, rel));
     const V ds = SEL(dist, (V)K(1e-30), dist < K(1e-30));
     *n = v3(rel.x / ds, rel.y / ds, rel.z / ds);
-    return dist - cp[7];
+    return dist - cp[CAP_R];
 }
 #endif
 
@@ -397,18 +372,19 @@ inline void base_state(const REAL t, const V3 hrot, const V3 htr, const V3 rxe, 
 }
 
 #if BOUNDARY && BSPRING
-// one frame of a boundary point's spring for coordinate k (see chain_steps): -> target + e
-inline V spring_step(const V tg, __global REAL* bs, const int k, const REAL H, const REAL p00, const REAL p01,
-                     const REAL p10, const REAL p11) {
-    const int n6 = (NL + 1) * 6;
-    const V e = LD(k, bs), de0 = LD(k + n6, bs), pt = LD(k + 2 * n6, bs), pr = LD(k + 3 * n6, bs);
+// one frame of a boundary point's spring for coordinate k of a chain's springs, whose state starts
+// at bs[k0] (see chain_steps): -> target + e
+inline V spring_step(const V tg, __global REAL* bs, const int k0, const int k, const REAL H, const REAL p00,
+                     const REAL p01, const REAL p10, const REAL p11) {
+    const V e = LD(k0 + SC_BE + k, bs), de0 = LD(k0 + SC_BDE + k, bs);
+    const V pt = LD(k0 + SC_BPREV + k, bs), pr = LD(k0 + SC_BRATE + k, bs);
     const V rate = (tg - pt) / H;
     const V de = de0 - (rate - pr);  // the target's velocity jumps, the point's does not
     const V en = p00 * e + p01 * de;
-    ST(en, k, bs);
-    ST(p10 * e + p11 * de, k + n6, bs);
-    ST(tg, k + 2 * n6, bs);
-    ST(rate, k + 3 * n6, bs);
+    ST(en, k0 + SC_BE + k, bs);
+    ST(p10 * e + p11 * de, k0 + SC_BDE + k, bs);
+    ST(tg, k0 + SC_BPREV + k, bs);
+    ST(rate, k0 + SC_BRATE + k, bs);
     return tg + en;
 }
 #endif
@@ -426,25 +402,26 @@ inline V spring_step(const V tg, __global REAL* bs, const int k, const REAL H, c
     } while (0)
 #endif
 
-// Advance every chain by nsteps steps of dt from time t0 (the state in place, device layout),
-// then write frame f (of F) of the host's final arrays, for chains b < B:
+// Advance every chain by nsteps steps of dt from time t0 (frame f's row of the consts; the state
+// in place, device layout), then write frame f (of F) of the host's final arrays, for chains b < B:
 //   pts, vel: (B, F, NL+1, 3) world points and point velocities at t0 + nsteps*dt
 //   oq: (B, F, NL, 4), ow: (B, F, NL, 3) the joint state
 //   bnd: (B, F, NL+1, 2, 3) world boundary targets pts[j] + Rlink(min(j, NL-1)) boff[j, s]
-//        (BOUNDARY only; boff in the params layout, (NL+1)*6 values per chain); with BSPRING the
+//        (BOUNDARY only; boff the chain's PC_BOFF slot, (NL+1)*6 values); with BSPRING the
 //        boundary points instead: target + e, the offset e integrated exactly over the frame
 //        (length H) by the 2x2 propagator p.. of e'' = -ks e - kd e', the target moving linearly,
-//        as _chain_model.assemble_result does; bsp holds per chain, params layout, (NL+1)*6
-//        values each of e, e', the previous target and its rate (set by the host at t = 0)
-__kernel void chain_steps(__global const REAL* restrict params, const REAL t0, const REAL dt, const int nsteps,
-                          const REAL gx, const REAL gy, const REAL gz, __global REAL* restrict state,
-                          const int f, const int F, const int B, __global OUT* restrict pts,
-                          __global OUT* restrict vel, __global OUT* restrict oq, __global OUT* restrict ow,
-                          __global const REAL* restrict boff, __global OUT* restrict bnd,
-                          __global REAL* restrict bsp, const REAL H, const REAL p00, const REAL p01,
-                          const REAL p10, const REAL p11, __global const REAL* restrict col,
-                          __global const REAL* restrict sdf) {
+//        as _chain_model.assemble_result does; the state's SC_BE, SC_BDE, SC_BPREV, SC_BRATE slots
+//        hold per chain (NL+1)*6 values each of e, e', the previous target and its rate (set by the
+//        host at t = 0)
+//   run: (f, nsteps, F, B)
+__kernel void chain_steps(__global const REAL* restrict params, __global const REAL* restrict consts,
+                          __global REAL* restrict state, __global const REAL* restrict sdf,
+                          __global OUT* restrict pts, __global OUT* restrict vel, __global OUT* restrict oq,
+                          __global OUT* restrict ow, __global OUT* restrict bnd, const int4 run) {
     const int g = get_global_id(0);
+    const int f = run.x, nsteps = run.y, F = run.z, B = run.w;
+    __global const REAL* fr = consts + C_FRAMES + FR_SIZE * f;
+    const REAL t0 = fr[FR_T0], dt = consts[C_DT];
     __global const REAL* P = params;
     const int pb = g * NPARAM;
     const int pc = pb + NL * NPL;
@@ -454,16 +431,16 @@ __kernel void chain_steps(__global const REAL* restrict params, const REAL t0, c
     V4 qs[NL];
     V3 ws[NL];
     for (int i = 0; i < NL; ++i) {
-        const int sb = g * NSTATE + 7 * i;
-        qs[i].x = LD(sb, state); qs[i].y = LD(sb + 1, state); qs[i].z = LD(sb + 2, state); qs[i].w = LD(sb + 3, state);
-        ws[i] = v3(LD(sb + 4, state), LD(sb + 5, state), LD(sb + 6, state));
+        const int sq = g * NSTATE + NSL * i + SL_Q, sw = g * NSTATE + NSL * i + SL_W;
+        qs[i].x = LD(sq, state); qs[i].y = LD(sq + 1, state); qs[i].z = LD(sq + 2, state); qs[i].w = LD(sq + 3, state);
+        ws[i] = v3(LD(sw, state), LD(sw + 1, state), LD(sw + 2, state));
     }
     // stored 3x3 matrices element by element (copying an M3 out of an array of M3 is a memcpy call)
     V Es[NL][9], DBS[NL][9];
     S3 DAS[NL];
     V3 cwS[NL], cuS[NL], pwS[NL], puS[NL], DuS[NL];
 
-    const V3 grav = v3((V)gx, (V)gy, (V)gz);
+    const V3 grav = v3((V)consts[C_GRAV], (V)consts[C_GRAV + 1], (V)consts[C_GRAV + 2]);
     const V3 root = v3(PCH(PC_ROOT), PCH(PC_ROOT + 1), PCH(PC_ROOT + 2));
     const V3 hrot = v3(PCH(PC_HROT), PCH(PC_HROT + 1), PCH(PC_HROT + 2));
     const V3 htr = v3(PCH(PC_HTRANS), PCH(PC_HTRANS + 1), PCH(PC_HTRANS + 2));
@@ -513,7 +490,7 @@ __kernel void chain_steps(__global const REAL* restrict params, const REAL t0, c
         EACH9(ID_)
 #undef ID_
         V3 xh = root;
-        const REAL kc = col[5], ccd = col[6];
+        const REAL kc = consts[C_KC], ccd = consts[C_CC];
 #endif
         // ---- pass 1: velocities and bias forces, root to tip
         for (int i = 0; i < NL; ++i) {
@@ -573,11 +550,11 @@ __kernel void chain_steps(__global const REAL* restrict params, const REAL t0, c
                 V3 nrm;
                 V dist;
 #if CONTACT_SDF
-                dist = sdf_part(sdf, col, xh, &nrm);
+                dist = sdf_part(sdf, consts, xh, &nrm);
                 contact_part(dist, nrm, clr, m, kc, ccd, Rh, vl, vh, &fc);
 #endif
                 for (int c = 0; c < NCAPS; ++c) {
-                    dist = capsule_part(col, c, xh, &nrm);
+                    dist = capsule_part(consts, c, xh, &nrm);
                     contact_part(dist, nrm, clr, m, kc, ccd, Rh, vl, vh, &fc);
                 }
                 // p -= (r x f, f): r x f = (-l f.z, 0, l f.x)
@@ -716,9 +693,9 @@ __kernel void chain_steps(__global const REAL* restrict params, const REAL t0, c
         }  // it
     }
     for (int i = 0; i < NL; ++i) {
-        const int sb = g * NSTATE + 7 * i;
-        ST(qs[i].x, sb, state); ST(qs[i].y, sb + 1, state); ST(qs[i].z, sb + 2, state); ST(qs[i].w, sb + 3, state);
-        ST(ws[i].x, sb + 4, state); ST(ws[i].y, sb + 5, state); ST(ws[i].z, sb + 6, state);
+        const int sq = g * NSTATE + NSL * i + SL_Q, sw = g * NSTATE + NSL * i + SL_W;
+        ST(qs[i].x, sq, state); ST(qs[i].y, sq + 1, state); ST(qs[i].z, sq + 2, state); ST(qs[i].w, sq + 3, state);
+        ST(ws[i].x, sw, state); ST(ws[i].y, sw + 1, state); ST(ws[i].z, sw + 2, state);
     }
     // ---- the host's arrays: joint state, world points, point velocities, boundary targets
     const int nv = min(W, B - g * W);
@@ -744,18 +721,18 @@ __kernel void chain_steps(__global const REAL* restrict params, const REAL t0, c
 #if BOUNDARY
         const long sbd = (long)F * (NL + 1) * 6;
         const long ob0 = (b0 * F + f) * (NL + 1) * 6;
-        const int bb = g * (NL + 1) * 6;
+        const int bb = pc + PC_BOFF;
 #if BSPRING
-#define NB6 ((NL + 1) * 6)
-        const int sb4 = g * NB6 * 4;
-#define SPRING(tg, c) spring_step((tg), bsp, sb4 + (c), H, p00, p01, p10, p11)
+        const int sb4 = g * NSTATE + NL * NSL;
+        const REAL H = fr[FR_H], p00 = fr[FR_P], p01 = fr[FR_P + 1], p10 = fr[FR_P + 2], p11 = fr[FR_P + 3];
+#define SPRING(tg, c) spring_step((tg), state, sb4, (c), H, p00, p01, p10, p11)
 #else
 #define SPRING(tg, c) (tg)
 #endif
 #define BPUT(j, Rl)                                                                            \
         for (int s_ = 0; s_ < 2; ++s_) {                                                       \
             const int k_ = bb + 6 * (j) + 3 * s_;                                               \
-            const V3 bt = add3(p, mv((Rl), v3(LD(k_, boff), LD(k_ + 1, boff), LD(k_ + 2, boff)))); \
+            const V3 bt = add3(p, mv((Rl), v3(LD(k_, P), LD(k_ + 1, P), LD(k_ + 2, P))));        \
             const int c_ = 6 * (j) + 3 * s_;                                                   \
             PUT(SPRING(bt.x, c_), bnd, ob0 + c_, sbd);                                           \
             PUT(SPRING(bt.y, c_ + 1), bnd, ob0 + c_ + 1, sbd);                                   \

@@ -1,11 +1,13 @@
-"""Reading locks from SVG: one ``<path>`` (or ``<polyline>``/``<line>``) per lock, its
-``id`` naming the lock, drawn root to tip. Supports the path commands M/L/H/V/C/S/Q/T/Z
-(absolute and relative; curves sampled finely, arcs refused), a root ``viewBox`` scaled
-to the width/height (in px, or pt/pc/in/cm/mm at 96 px per inch, as Krita and Inkscape
-may write them), and translate/scale/matrix ``transform`` attributes on the element
-and its ancestor groups. The key frame and camera come from a JSON sidecar
-(``NAME.svg.json``) or from a ``<metadata id="hgsketch">`` element holding the same JSON.
-Documents with a DTD or entity declarations are refused before parsing.
+"""SVG sketches: one ``<path>`` (or ``<polyline>``/``<line>``) per lock, its ``id`` naming the lock, root to tip.
+
+This module owns the SVG side of sketch.load: the document walk (ids, the ``<metadata
+id="hgsketch">`` JSON, a root ``viewBox`` scaled to the width/height in px, or pt/pc/in/cm/mm
+at 96 px per inch as Krita and Inkscape may write them, and the refusal of a DTD or entity
+declarations before parsing) and the clear one-line errors naming the element; the path data
+(every command M/L/H/V/C/S/Q/T/A/Z, absolute and relative, curves and arcs sampled finely)
+and the ``transform`` attributes (matrix, translate, scale, rotate, skewX, skewY) on the
+element and its ancestor groups are parsed by svgelements. The key frame and camera come
+from a JSON sidecar (``NAME.svg.json``) or from the metadata element.
 """
 
 from __future__ import annotations
@@ -15,11 +17,16 @@ import re
 import xml.etree.ElementTree as ET
 
 import numpy as np
+import svgelements as se
 
 SVG_NS = "{http://www.w3.org/2000/svg}"
 _NUM = r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?"
-_TOKEN = re.compile(rf"([MmLlHhVvCcSsQqTtZzAa])|({_NUM})")
-CURVE_SAMPLES = 12
+CURVE_SAMPLES = 12  # points per curve or arc segment
+# the transform functions svgelements parses (SVG's six and CSS's one-axis forms), lower case;
+# it skips any other name silently, so those are refused here
+_TRANSFORMS = frozenset(
+    ("matrix", "translate", "translatex", "translatey", "scale", "scalex", "scaley", "rotate", "skew", "skewx", "skewy")
+)
 
 
 class SvgError(ValueError):
@@ -30,28 +37,21 @@ def _tag(el) -> str:
     return el.tag.split("}", 1)[-1]
 
 
-def _matrix(transform: str) -> np.ndarray:
-    m = np.eye(3)
-    for name, args in re.findall(r"(\w+)\s*\(([^)]*)\)", transform or ""):
-        v = [float(x) for x in re.findall(_NUM, args)]
-        if name == "translate":
-            t = np.array([[1, 0, v[0]], [0, 1, v[1] if len(v) > 1 else 0.0], [0, 0, 1]])
-        elif name == "scale":
-            sy = v[1] if len(v) > 1 else v[0]
-            t = np.diag([v[0], sy, 1.0])
-        elif name == "matrix" and len(v) == 6:
-            t = np.array([[v[0], v[2], v[4]], [v[1], v[3], v[5]], [0, 0, 1]])
-        elif name == "rotate":
-            a = np.radians(v[0])
-            r = np.array([[np.cos(a), -np.sin(a), 0], [np.sin(a), np.cos(a), 0], [0, 0, 1]])
-            if len(v) == 3:
-                c = np.array([[1, 0, v[1]], [0, 1, v[2]], [0, 0, 1]])
-                r = c @ r @ np.linalg.inv(c)
-            t = r
-        else:
-            raise SvgError(f"unsupported transform {name}({args})")
-        m = m @ t
-    return m
+def _matrix(transform: str, where: str = "") -> np.ndarray:
+    """A ``transform`` attribute -> (3, 3) float64 affine matrix acting on column vectors (x, y, 1).
+
+    Raises SvgError (naming where) for a function svgelements would silently skip or arguments it cannot read.
+    """
+    if not transform or not transform.strip():
+        return np.eye(3)
+    for name in re.findall(r"([A-Za-z]+)\s*\(", transform):
+        if name.lower() not in _TRANSFORMS:
+            raise SvgError(f"{where}unsupported transform {name}(...)")
+    try:
+        m = se.Matrix(transform)
+    except (ValueError, IndexError, TypeError) as e:
+        raise SvgError(f"{where}malformed transform {transform[:40]!r} ({type(e).__name__})") from None
+    return np.array([[m.a, m.c, m.e], [m.b, m.d, m.f], [0.0, 0.0, 1.0]])
 
 
 #: CSS pixels per unit (96 per inch): what the root's width/height may be given in
@@ -67,81 +67,35 @@ def _length_px(value: str) -> float | None:
     return float(m.group(1)) * _UNIT_PX[m.group(2).lower()]
 
 
-def parse_path(d: str) -> np.ndarray:
-    """An SVG path ``d`` string -> (P, 2) float64 points (curves sampled)."""
-    toks = [(c, float(n)) if not c else (c, None) for c, n in ((m[0], m[1] or "nan") for m in _TOKEN.findall(d))]
-    pts: list[np.ndarray] = []
-    cur = np.zeros(2)
-    start = np.zeros(2)
-    last_ctrl = None
-    cmd = None
-    i = 0
-    ts = np.linspace(0, 1, CURVE_SAMPLES + 1)[1:, None]
+def parse_path(d: str, where: str = "") -> np.ndarray:
+    """An SVG path ``d`` string -> (P, 2) float64 points, in the path's own coordinates.
 
-    def nums(k):
-        nonlocal i
-        out = []
-        for _ in range(k):
-            if i >= len(toks) or toks[i][0]:
-                raise SvgError(f"path data ends early near command {cmd!r}")
-            out.append(toks[i][1])
-            i += 1
-        return np.array(out)
-
-    while i < len(toks):
-        if toks[i][0]:
-            cmd = toks[i][0]
-            i += 1
-            if cmd in "Zz":
-                pts.append(start.copy())
-                cur = start.copy()
-                continue
-        elif cmd is None:
-            raise SvgError("path data must start with a command")
-        rel = cmd.islower()
-        c = cmd.upper()
-        base = cur if rel else np.zeros(2)
-        if c == "A":
-            raise SvgError("arc commands (A) are not supported; convert arcs to curves")
-        if c in "ML":
-            p = nums(2) + base
-            if c == "M":
-                start = p.copy()
-            pts.append(p)
-            cur = p
-            if c == "M":
-                cmd = "l" if rel else "L"
-            last_ctrl = None
-        elif c == "H":
-            x = nums(1)[0] + (cur[0] if rel else 0.0)
-            cur = np.array([x, cur[1]])
-            pts.append(cur.copy())
-            last_ctrl = None
-        elif c == "V":
-            y = nums(1)[0] + (cur[1] if rel else 0.0)
-            cur = np.array([cur[0], y])
-            pts.append(cur.copy())
-            last_ctrl = None
-        elif c in "CS":
-            if c == "C":
-                c1 = nums(2) + base
-            else:
-                c1 = 2 * cur - last_ctrl if last_ctrl is not None else cur.copy()
-            c2, p = nums(2) + base, nums(2) + base
-            b = (1 - ts) ** 3 * cur + 3 * (1 - ts) ** 2 * ts * c1 + 3 * (1 - ts) * ts**2 * c2 + ts**3 * p
-            pts.extend(b)
-            cur, last_ctrl = p, c2
-        elif c in "QT":
-            if c == "Q":
-                c1 = nums(2) + base
-            else:
-                c1 = 2 * cur - last_ctrl if last_ctrl is not None else cur.copy()
-            p = nums(2) + base
-            b = (1 - ts) ** 2 * cur + 2 * (1 - ts) * ts * c1 + ts**2 * p
-            pts.extend(b)
-            cur, last_ctrl = p, c1
-        else:  # pragma: no cover - the tokenizer only yields known letters
-            raise SvgError(f"unknown path command {cmd!r}")
+    Moves and straight segments (L, H, V, Z) add their end point, curves (C, S, Q, T) and
+    elliptical arcs (A) CURVE_SAMPLES points along them (their start excluded: it is the last
+    point already); subpaths are joined in order. An arc with a zero radius is the straight
+    line the SVG spec makes of it, and one that ends where it starts is dropped (both as the
+    spec says). Raises SvgError (naming where) for data svgelements cannot read or that does
+    not start with a command.
+    """
+    if re.match(r"\s*[-+.\d]", d):
+        raise SvgError(f"{where}path data must start with a command")
+    try:
+        segments = list(se.Path(d))
+    except (ValueError, IndexError, TypeError) as e:
+        raise SvgError(f"{where}malformed path data {d[:40]!r} ({type(e).__name__})") from None
+    ts = np.linspace(0.0, 1.0, CURVE_SAMPLES + 1)[1:]
+    pts: list = []
+    for seg in segments:
+        end = None if seg.end is None else (seg.end.x, seg.end.y)
+        if end is None:
+            continue
+        if isinstance(seg, se.Arc) and (seg.start == seg.end or seg.rx == 0 or seg.ry == 0):
+            if seg.start != seg.end:
+                pts.append(end)
+        elif isinstance(seg, se.CubicBezier | se.QuadraticBezier | se.Arc):
+            pts.extend(np.asarray(seg.npoint(ts), dtype=np.float64))
+        else:  # Move, Line, Close
+            pts.append(end)
     return np.array(pts, dtype=np.float64).reshape(-1, 2)
 
 
@@ -156,7 +110,7 @@ def read_svg(text: str) -> tuple[dict, dict | None]:
         strands, meta = _read_svg(text)
     except SvgError:
         raise
-    except (ValueError, IndexError, ZeroDivisionError, OverflowError, TypeError, RecursionError) as e:
+    except (ValueError, IndexError, ArithmeticError, TypeError, AttributeError, KeyError, RecursionError) as e:
         raise SvgError(f"malformed SVG ({type(e).__name__}: {e})") from None
     for lock, pts in strands.items():
         if len(pts) == 0 or not np.all(np.isfinite(pts)):
@@ -197,10 +151,11 @@ def _read_svg(text: str) -> tuple[dict, dict | None]:
             except json.JSONDecodeError as e:
                 raise SvgError(f"<metadata id='hgsketch'> is not JSON ({e})") from None
             return
-        m = m @ _matrix(el.get("transform", ""))
+        where = f"<{tag} id={el.get('id')!r}>: " if el.get("id") else f"<{tag}>: "
+        m = m @ _matrix(el.get("transform", ""), where)
         pts = None
         if tag == "path" and el.get("d"):
-            pts = parse_path(el.get("d"))
+            pts = parse_path(el.get("d"), where)
         elif tag == "polyline" and el.get("points"):
             pts = np.array([float(v) for v in re.findall(_NUM, el.get("points"))]).reshape(-1, 2)
         elif tag == "line":

@@ -10,7 +10,7 @@ from hairgraph.types import Colliders
 from hairgraph_nodes.common.colliders import no_colliders
 from hairgraph_nodes.sim._aba_opencl import opencl_available, simulate_opencl
 from hairgraph_nodes.sim._aba_reference import simulate_reference
-from hairgraph_nodes.sim._chain_model import ChainBatch, ChainDrive, check_stability, link_points
+from hairgraph_nodes.sim._chain_model import ChainBatch, ChainDrive, State, check_stability, link_points
 from hairgraph_nodes.sim._database import batch_model
 from hairgraph_nodes.sim._db_io import load_motion_db, save_motion_db
 from hairgraph_nodes.sim._hc16 import CONTACT_SPHERE, DT, hc16_batch
@@ -70,19 +70,19 @@ def head_move_drive(B, L):
 @pytest.mark.parametrize("moving_head", [False, True])
 def test_opencl_matches_numpy_with_a_sphere_and_a_capsule(moving_head):
     B, L = 7, 16
-    model, drive, q0, w0 = hc16_batch(B)
+    model, drive, st = hc16_batch(B)
     if moving_head:
         drive = head_move_drive(B, L)
     m = with_contact(model, BALL_AND_BAR)
     kw = dict(dt=DT, steps_per_frame=40, n_frames=4)  # the first chains reach the sphere at step ~90
-    ref = simulate_reference(m, drive, q0, w0, **kw)
+    ref = simulate_reference(m, drive, st, **kw)
     deep = depth(head_space(ref), BALL_AND_BAR)
     assert (deep[:, -1] > 0).any(axis=-1).sum() >= 2  # chains pressed into the solids at the end
     for lanes in (1, 8):
-        r64 = simulate_opencl(m, drive, q0, w0, precision="float64", lanes=lanes, **kw)
+        r64 = simulate_opencl(m, drive, st, precision="float64", lanes=lanes, **kw)
         assert np.abs(r64.points - ref.points).max() < 1e-9
         assert np.abs(r64.velocities - ref.velocities).max() < 1e-7
-    r32 = simulate_opencl(m, drive, q0, w0, precision="float32", **kw)
+    r32 = simulate_opencl(m, drive, st, precision="float32", **kw)
     err = np.abs(r32.points - ref.points).max()
     print(f"float32 vs numpy with contact after 4 frames: {err:.3g} m")
     assert err < 1e-4
@@ -92,26 +92,26 @@ def test_opencl_matches_numpy_with_a_sphere_and_a_capsule(moving_head):
 def pushed_hair(hair):
     """The test hair (its head grid and clearances) pushed into the head for 0.1 s."""
     assert hair.colliders is not None and hair.colliders.has_sdf
-    model, q0 = batch_model(hair, 1)
+    model, start = batch_model(hair, 1)
     B, L = model.n_chains, model.n_links
     inward = -model.root_positions / np.linalg.norm(model.root_positions, axis=1, keepdims=True)
     weight = model.masses.mean(axis=1, keepdims=True) * 9.81
     d = ChainDrive.none(B, L).__dict__
     drive = ChainDrive(**{**d, "force": 30.0 * weight * inward, "start": np.zeros(B), "duration": np.full(B, 0.2)})
-    return model, drive, q0, np.zeros((B, L, 3))
+    return model, drive, start.q, start.omega
 
 
 @needs_cl
 def test_opencl_matches_numpy_against_the_head_grid(pushed_hair):
     model, drive, q0, w0 = pushed_hair
     kw = dict(dt=DT, steps_per_frame=50, n_frames=3)
-    ref = simulate_reference(model, drive, q0, w0, **kw)
-    free = simulate_reference(ChainBatch(**{**model.__dict__, "colliders": None}), drive, q0, w0, **kw)
+    ref = simulate_reference(model, drive, State(q0, w0), **kw)
+    free = simulate_reference(ChainBatch(**{**model.__dict__, "colliders": None}), drive, State(q0, w0), **kw)
     assert np.abs(ref.points - free.points).max() > 1e-3  # the head pushes back
     for lanes in (1, 8):
-        r64 = simulate_opencl(model, drive, q0, w0, precision="float64", lanes=lanes, **kw)
+        r64 = simulate_opencl(model, drive, State(q0, w0), precision="float64", lanes=lanes, **kw)
         assert np.abs(r64.points - ref.points).max() < 1e-9
-    r32 = simulate_opencl(model, drive, q0, w0, precision="float32", **kw)
+    r32 = simulate_opencl(model, drive, State(q0, w0), precision="float32", **kw)
     err = np.abs(r32.points - ref.points).max()
     print(f"float32 vs numpy against the head grid: {err:.3g} m")
     assert err < 1e-4
@@ -126,9 +126,9 @@ def test_contact_chain_bits_independent_of_lane_neighbours(precision, pushed_hai
     idx = np.arange(16)
     model, drive, q0, w0 = model.subset(idx), drive.subset(idx), q0[idx], w0[idx]
     kw = dict(dt=DT, steps_per_frame=40, n_frames=2, precision=precision)
-    together = simulate_opencl(model, drive, q0, w0, **kw)
+    together = simulate_opencl(model, drive, State(q0, w0), **kw)
     for b in (0, 5, 15):
-        alone = simulate_opencl(model.subset([b]), drive.subset([b]), q0[[b]], w0[[b]], **kw)
+        alone = simulate_opencl(model.subset([b]), drive.subset([b]), State(q0[[b]], w0[[b]]), **kw)
         assert np.array_equal(alone.points[0], together.points[b])
         assert np.array_equal(alone.q[0], together.q[b])
 
@@ -138,12 +138,12 @@ def test_contact_chain_bits_independent_of_lane_neighbours(precision, pushed_hai
 
 def _drop_onto(colliders, seconds, damping, *, backend, steps_per_frame=50):
     """HC16 start states (straight chains, horizontal to 30 degrees down) falling onto colliders."""
-    model, drive, q0, w0 = hc16_batch(14)
+    model, drive, st = hc16_batch(14)
     m = with_contact(model, colliders, damping=np.full_like(model.damping, damping))
     sim = simulate_opencl if backend == "opencl" else simulate_reference
     extra = {"precision": "float64"} if backend == "opencl" else {}
     n = int(round(seconds / (DT * steps_per_frame)))
-    return sim(m, drive, q0, w0, dt=DT, steps_per_frame=steps_per_frame, n_frames=n, **extra)
+    return sim(m, drive, st, dt=DT, steps_per_frame=steps_per_frame, n_frames=n, **extra)
 
 
 @needs_cl
@@ -195,16 +195,16 @@ def test_a_lock_resting_near_the_head_stays_out_during_a_head_move(hair):
 
 
 def test_no_colliders_is_the_code_path_without_contact():
-    model, drive, q0, w0 = hc16_batch(4)
+    model, drive, st = hc16_batch(4)
     kw = dict(dt=DT, steps_per_frame=10, n_frames=2)
-    base = simulate_reference(model, drive, q0, w0, **kw)
-    empty = simulate_reference(with_contact(model, no_colliders()), drive, q0, w0, **kw)
+    base = simulate_reference(model, drive, st, **kw)
+    empty = simulate_reference(with_contact(model, no_colliders()), drive, st, **kw)
     assert not with_contact(model, no_colliders()).has_contact
     assert np.array_equal(base.points, empty.points) and np.array_equal(base.q, empty.q)
     if opencl_available():
         for precision in ("float32", "float64"):
-            a = simulate_opencl(model, drive, q0, w0, precision=precision, **kw)
-            b = simulate_opencl(with_contact(model, no_colliders()), drive, q0, w0, precision=precision, **kw)
+            a = simulate_opencl(model, drive, st, precision=precision, **kw)
+            b = simulate_opencl(with_contact(model, no_colliders()), drive, st, precision=precision, **kw)
             assert np.array_equal(a.points, b.points) and np.array_equal(a.q, b.q)
 
 
@@ -278,6 +278,7 @@ def test_database_file_keeps_the_colliders(hair, tmp_path):
 
 
 def test_start_states_of_the_drop_are_outside():
-    model, _, q0, _ = hc16_batch(7)
+    model, _, st = hc16_batch(7)
+    q0 = st.q
     assert depth(link_points(model, q0), BENCH_BALL).max() < 0
     assert depth(link_points(model, q0), BALL_AND_BAR).max() < 0

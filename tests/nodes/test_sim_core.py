@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 
@@ -10,6 +12,7 @@ from hairgraph_nodes.sim._aba_reference import forward_dynamics, simulate_refere
 from hairgraph_nodes.sim._chain_model import (
     ChainBatch,
     ChainDrive,
+    State,
     check_stability,
     equilibrium_rest_rotations,
     link_points,
@@ -124,9 +127,7 @@ def test_single_link_pendulum_period():
     th0 = 0.01
     q0 = qexp(np.array([[[0, 0, th0]]]))
     dt = 1 / 2400
-    res = simulate_reference(
-        model, ChainDrive.none(1, 1), q0, np.zeros((1, 1, 3)), dt=dt, steps_per_frame=1, n_frames=2400
-    )
+    res = simulate_reference(model, ChainDrive.none(1, 1), State.at_rest(q0), dt=dt, steps_per_frame=1, n_frames=2400)
     angle = qlog(res.q[0, :, 0])[:, 2]
     t = res.times
     # zero crossings (linearly interpolated), half a period apart
@@ -171,7 +172,7 @@ def _energy_drift(sim, model, dt, frames, spf, scale, **kw):
     rng = np.random.default_rng(3)
     q0 = qexp(rng.normal(size=(B, L, 3)) * scale)  # bend and twist every joint
     w0 = np.zeros((B, L, 3))
-    res = sim(model, ChainDrive.none(B, L), q0, w0, dt=dt, steps_per_frame=spf, n_frames=frames, **kw)
+    res = sim(model, ChainDrive.none(B, L), State(q0, w0), dt=dt, steps_per_frame=spf, n_frames=frames, **kw)
     assert res.times[-1] == pytest.approx(10.0)  # 10 simulated seconds
     e0 = chain_energy(model, q0, w0)
     e = np.stack([chain_energy(model, res.q[:, f], res.omega[:, f]) for f in range(frames)], 1)
@@ -240,20 +241,17 @@ def test_equilibrium_rest_rotations_hold_the_style():
     rest = equilibrium_rest_rotations(base, q)
     model = ChainBatch(**{**base.__dict__, "rest_rotations": rest})
     p0 = link_points(model, q)
-    res = simulate_reference(
-        model, ChainDrive.none(B, L), q, np.zeros((B, L, 3)), dt=DT, steps_per_frame=100, n_frames=12
-    )
+    res = simulate_reference(model, ChainDrive.none(B, L), State.at_rest(q), dt=DT, steps_per_frame=100, n_frames=12)
     motion = np.abs(res.points - p0[:, None]).max()
     assert motion < 1e-9, motion
     # without the equilibrium rest pose the same chain sags
-    res2 = simulate_reference(
-        base, ChainDrive.none(B, L), q, np.zeros((B, L, 3)), dt=DT, steps_per_frame=100, n_frames=1
-    )
+    res2 = simulate_reference(base, ChainDrive.none(B, L), State.at_rest(q), dt=DT, steps_per_frame=100, n_frames=1)
     assert np.abs(res2.points - p0[:, None]).max() > 1e-3
 
 
 def test_equilibrium_refuses_weak_springs():
-    model, _, q0, _ = hc16_batch(3)
+    model, _, st = hc16_batch(3)
+    q0 = st.q
     weak = ChainBatch(**{**model.__dict__, "stiffness": np.full((3, 16), 1e-7)})
     with pytest.raises(ValueError, match="chain 0, joint 0"):
         equilibrium_rest_rotations(weak, q0)
@@ -271,14 +269,14 @@ def test_opencl_matches_numpy_with_forcing():
     q0 = qexp(rng.normal(size=(B, L, 3)) * 0.1)
     w0 = rng.normal(size=(B, L, 3))
     kw = dict(dt=DT, steps_per_frame=50, n_frames=3)
-    ref = simulate_reference(model, drive, q0, w0, **kw)
+    ref = simulate_reference(model, drive, State(q0, w0), **kw)
     assert np.abs(ref.points[:, -1] - ref.points[:, 0]).max() > 0.01  # the forcing does something
     for lanes in (1, 8):
-        r64 = simulate_opencl(model, drive, q0, w0, precision="float64", lanes=lanes, **kw)
+        r64 = simulate_opencl(model, drive, State(q0, w0), precision="float64", lanes=lanes, **kw)
         assert np.abs(r64.points - ref.points).max() < 1e-9
         assert np.abs(r64.velocities - ref.velocities).max() < 1e-7
         np.testing.assert_allclose(r64.head_pose, ref.head_pose)
-    r32 = simulate_opencl(model, drive, q0, w0, precision="float32", **kw)
+    r32 = simulate_opencl(model, drive, State(q0, w0), precision="float32", **kw)
     err = np.linalg.norm(r32.points[:, :, -1] - ref.points[:, :, -1], axis=-1).max()
     print(f"float32 vs float64 tip error after 3 frames: {err:.3g} m")
     assert err < 1e-4
@@ -296,9 +294,9 @@ def test_opencl_chain_bits_independent_of_lane_neighbours(precision):
     w0 = np.zeros((B, L, 3))
     w0[3, :, 1] = 800.0
     kw = dict(dt=DT, steps_per_frame=3, n_frames=2, precision=precision)
-    together = simulate_opencl(model, drive, q0, w0, **kw)
+    together = simulate_opencl(model, drive, State(q0, w0), **kw)
     for b in (0, 2, 15):
-        alone = simulate_opencl(model.subset([b]), drive.subset([b]), q0[[b]], w0[[b]], **kw)
+        alone = simulate_opencl(model.subset([b]), drive.subset([b]), State(q0[[b]], w0[[b]]), **kw)
         assert np.array_equal(alone.points[0], together.points[b])
         assert np.array_equal(alone.q[0], together.q[b])
 
@@ -316,8 +314,8 @@ def test_opencl_float32_matches_numpy_with_soft_boundary():
     q0 = qexp(np.zeros((B, L, 3)))
     w0 = np.zeros((B, L, 3))
     kw = dict(dt=DT, steps_per_frame=20, n_frames=4)
-    ref = simulate_reference(soft, drive, q0, w0, **kw)
-    r32 = simulate_opencl(soft, drive, q0, w0, precision="float32", **kw)
+    ref = simulate_reference(soft, drive, State(q0, w0), **kw)
+    r32 = simulate_opencl(soft, drive, State(q0, w0), precision="float32", **kw)
     assert r32.boundary.dtype == np.float64 and r32.points.dtype == np.float64
     assert np.abs(r32.boundary - ref.boundary).max() < 1e-5
     assert np.abs(r32.points - ref.points).max() < 1e-5
@@ -326,16 +324,16 @@ def test_opencl_float32_matches_numpy_with_soft_boundary():
 
 @needs_cl
 def test_opencl_progress_and_cancel():
-    model, drive, q0, w0 = hc16_batch(16)
+    model, drive, st = hc16_batch(16)
     seen = []
-    simulate_opencl(model, drive, q0, w0, dt=DT, steps_per_frame=5, n_frames=4, progress=seen.append)
+    simulate_opencl(model, drive, st, dt=DT, steps_per_frame=5, n_frames=4, progress=seen.append)
     assert seen == [0.25, 0.5, 0.75, 1.0]
 
     def cancel(frac):
         raise KeyboardInterrupt
 
     with pytest.raises(KeyboardInterrupt):
-        simulate_opencl(model, drive, q0, w0, dt=DT, steps_per_frame=5, n_frames=4, progress=cancel)
+        simulate_opencl(model, drive, st, dt=DT, steps_per_frame=5, n_frames=4, progress=cancel)
 
 
 def test_boundary_lines_follow_and_agree():
@@ -348,17 +346,17 @@ def test_boundary_lines_follow_and_agree():
     w0 = np.zeros((B, L, 3))
     kw = dict(dt=DT, steps_per_frame=20, n_frames=6)
     rigid = ChainBatch(**{**model.__dict__, "boundary_offsets": off})
-    r = simulate_reference(rigid, drive, q0, w0, **kw)
+    r = simulate_reference(rigid, drive, State(q0, w0), **kw)
     width = np.linalg.norm(r.boundary[..., 0, :] - r.boundary[..., 1, :], axis=-1)
     np.testing.assert_allclose(width, 0.008, atol=1e-12)
     soft = ChainBatch(
         **{**model.__dict__, "boundary_offsets": off, "boundary_stiffness": 400.0, "boundary_damping": 5.0}
     )
-    r2 = simulate_reference(soft, drive, q0, w0, **kw)
+    r2 = simulate_reference(soft, drive, State(q0, w0), **kw)
     lag = np.abs(r2.boundary - r.boundary).max()
     assert np.all(np.isfinite(r2.boundary)) and 0 < lag < 0.2
     if opencl_available():
-        r3 = simulate_opencl(soft, drive, q0, w0, precision="float64", **kw)
+        r3 = simulate_opencl(soft, drive, State(q0, w0), precision="float64", **kw)
         assert np.abs(r3.boundary - r2.boundary).max() < 1e-9
 
 
@@ -369,15 +367,16 @@ def test_mujoco_agreement_hc16():
     pytest.importorskip("mujoco")
     from hairgraph_nodes.sim._hc16 import mujoco_rollout
 
-    model, drive, q0, w0 = hc16_batch(7)
+    model, drive, st = hc16_batch(7)
+    q0, w0 = st.q, st.omega
     qm, _ = mujoco_rollout(model, q0, 250, DT, threads=1)
     tip_mj = link_points(model, qm)[:, -1]
-    ref = simulate_reference(model, drive, q0, w0, dt=DT, steps_per_frame=50, n_frames=5)
+    ref = simulate_reference(model, drive, State(q0, w0), dt=DT, steps_per_frame=50, n_frames=5)
     err = np.linalg.norm(ref.points[:, -1, -1] - tip_mj, axis=-1).max()
     assert err < 1e-6, err
     assert np.abs(ref.points[:, -1, -1] - ref.points[:, 0, -1]).max() > 1e-3  # it did move
     if opencl_available():
-        r64 = simulate_opencl(model, drive, q0, w0, dt=DT, steps_per_frame=50, n_frames=5, precision="float64")
+        r64 = simulate_opencl(model, drive, State(q0, w0), dt=DT, steps_per_frame=50, n_frames=5, precision="float64")
         err64 = np.linalg.norm(r64.points[:, -1, -1] - tip_mj, axis=-1).max()
         print(f"OpenCL f64 vs MuJoCo tip: {err64:.3g} m, numpy vs MuJoCo: {err:.3g} m")
         assert err64 < 1e-6
@@ -396,7 +395,7 @@ def test_check_stability_accepts_hc16_refuses_unstable():
         check_stability(undamped, DT)
     d = ChainDrive.none(4, 16)
     with pytest.raises(ValueError, match="unstable"):
-        simulate_reference(model, d, np.tile([0, 0, 0, 1.0], (4, 16, 1)), np.zeros((4, 16, 3)), dt=1 / 10,
+        simulate_reference(model, d, State.at_rest(np.tile([0, 0, 0, 1.0], (4, 16, 1))), dt=1 / 10,
                            steps_per_frame=1, n_frames=1)  # fmt: skip
 
 
@@ -411,7 +410,8 @@ def test_check_stability_refuses_unresolved_light_modes():
 
 
 def test_non_finite_inputs_are_refused():
-    model, drive, q0, w0 = hc16_batch(2)
+    model, drive, st = hc16_batch(2)
+    q0, w0 = st.q, st.omega
     bad = model.masses.copy()
     bad[1, 3] = np.nan
     with pytest.raises(ValueError, match=r"ChainBatch.masses: non-finite value at index \(1, 3\)"):
@@ -423,7 +423,7 @@ def test_non_finite_inputs_are_refused():
     w = w0.copy()
     w[0, 0, 0] = np.nan
     with pytest.raises(ValueError, match="omega0"):
-        simulate_reference(model, drive, q0, w, dt=DT, steps_per_frame=1, n_frames=1)
+        simulate_reference(model, drive, State(q0, w), dt=DT, steps_per_frame=1, n_frames=1)
     with pytest.raises(ValueError, match="link_lengths"):
         ChainBatch(**{**model.__dict__, "link_lengths": -model.link_lengths})
 
@@ -432,12 +432,94 @@ def test_non_finite_inputs_are_refused():
 def test_extreme_forces_finite_or_clear_error(backend):
     if backend == "opencl" and not opencl_available():
         pytest.skip("no OpenCL device")
-    model, _, q0, w0 = hc16_batch(4)
+    model, _, st = hc16_batch(4)
     drive = ChainDrive(**{**ChainDrive.none(4, 16).__dict__, "force": np.full((4, 3), 1e6), "duration": np.ones(4)})
     sim = simulate_reference if backend == "numpy" else simulate_opencl
     try:
-        res = sim(model, drive, q0, w0, dt=DT, steps_per_frame=50, n_frames=2)
+        res = sim(model, drive, st, dt=DT, steps_per_frame=50, n_frames=2)
     except ValueError as e:
         assert "diverged" in str(e)
     else:
         assert np.all(np.isfinite(res.points)) and np.all(np.isfinite(res.velocities))
+
+
+# ---------------------------------------------------------------------------- layout, State, simulate
+
+
+@pytest.mark.parametrize(
+    "features, ncaps", [((), 0), (("boundary",), 0), (("boundary", "spring", "contact", "sdf"), 3), (("contact",), 2)]
+)
+def test_kernel_layout_is_generated_from_one_table(features, ncaps):
+    from pathlib import Path
+
+    from hairgraph_nodes.sim import _aba_opencl as aocl
+
+    L = 5
+    lay = aocl.Layout(L, frozenset(features), ncaps)
+    d = lay.defines()
+    # every block's slots tile it without gaps or overlaps, in table order
+    for name in ("link_params", "chain_params", "link_state", "chain_state", "capsule", "frame", "consts"):
+        slots = sorted(lay.block(name).values())
+        assert [o for o, _ in slots] == list(np.cumsum([0] + [w for _, w in slots])[:-1])
+    assert d["NPARAM"] == L * d["NPL"] + d["NPC"] and d["NSTATE"] == L * d["NSL"] + d["NSC"]
+    assert ("PL_CLR" in d) == ("contact" in features) and ("PC_BOFF" in d) == ("boundary" in features)
+    assert ("SC_BE" in d) == ("spring" in features) and ("C_SDF_CELL" in d) == ("sdf" in features)
+    if "contact" in features:
+        assert lay.block("consts")["CAPS"][1] == ncaps * d["CAP_SIZE"]
+    header = lay.header()
+    assert all(re.search(rf"^#define {k} {v}\b", header, re.M) for k, v in d.items())
+    # the kernel spells no offset of its own: every slot name it uses comes from the header
+    src = Path(aocl.__file__).with_name("chain_aba.cl").read_text()
+    assert not re.findall(r"#define (?:PL|PC|SL|SC|C|CAP|FR)_[A-Z0-9]|#define N(?:PL|PC|SL|SC|PARAM|STATE)\b", src)
+
+
+def test_pack_lanes_puts_each_slot_where_the_layout_says():
+    from hairgraph_nodes.sim import _aba_opencl as aocl
+
+    B, L, lanes = 5, 3, 4  # two groups, the last padded with copies of chain 4
+    model = random_batch(B, L, seed=8)
+    drive = forced_drive(B, L)
+    st = State(qexp(np.random.default_rng(1).normal(size=(B, L, 3))), np.arange(B * L * 3.0).reshape(B, L, 3))
+    lay = aocl.Layout(L, frozenset())
+    d = lay.defines()
+    params = aocl.pack_lanes(lay, "link_params", "chain_params", model, drive, st, lanes, np.float64)
+    state = aocl.pack_lanes(lay, "link_state", "chain_state", model, drive, st, lanes, np.float64)
+    assert params.shape == (2, d["NPARAM"], lanes) and state.shape == (2, d["NSTATE"], lanes)
+    for b in (0, 3, 4, 7):
+        g, lane, c = b // lanes, b % lanes, min(b, B - 1)
+        assert params[g, 2 * d["NPL"] + d["PL_LEN"], lane] == model.link_lengths[c, 2]
+        np.testing.assert_array_equal(params[g, d["NPL"] + d["PL_RX"] : d["NPL"] + d["PL_RX"] + 4, lane],
+                                      qconj(model.rest_rotations[c, 1]))  # fmt: skip
+        c0 = L * d["NPL"]
+        np.testing.assert_array_equal(
+            params[g, c0 + d["PC_WIND"] : c0 + d["PC_WIND"] + 3, lane], drive.wind_velocity[c]
+        )
+        assert params[g, c0 + d["PC_GFREQ"], lane] == 2 * np.pi * drive.gust_frequency[c]
+        np.testing.assert_array_equal(state[g, d["NSL"] + d["SL_W"] : d["NSL"] + d["SL_W"] + 3, lane], st.omega[c, 1])
+
+
+def test_simulate_picks_a_backend_and_a_result_continues_from_its_state():
+    from hairgraph_nodes.sim._simulate import simulate
+
+    model, drive, st = hc16_batch(3)
+    kw = dict(dt=DT, steps_per_frame=5, n_frames=2)
+    both = simulate(model, drive, st, backend="numpy", **kw)
+    assert np.array_equal(both.points, simulate_reference(model, drive, st, **kw).points)
+    # a still head: the second frame continued from the first's end state is the same bits
+    first = simulate(model, drive, st, backend="numpy", **{**kw, "n_frames": 1})
+    again = simulate(model, drive, first.state(), backend="numpy", **{**kw, "n_frames": 1})
+    assert np.array_equal(again.points[:, 0], both.points[:, 1])
+    assert isinstance(first.state(), State) and first.state().q.shape == (3, 16, 4)
+    with pytest.raises(ValueError, match="float64 only"):
+        simulate(model, drive, st, backend="numpy", precision="float32", **kw)
+    with pytest.raises(ValueError, match="backend"):
+        simulate(model, drive, st, backend="cuda", **kw)
+    with pytest.raises(ValueError, match="omega0: expected shape"):
+        simulate(model, drive, State(st.q, st.omega[:, :3]), backend="numpy", **kw)
+    if opencl_available():
+        r64 = simulate(model, drive, st, backend="opencl", precision="float64", **kw)
+        assert np.abs(r64.points - both.points).max() < 1e-12
+        first = simulate(model, drive, st, backend="opencl", precision="float64", **{**kw, "n_frames": 1})
+        again = simulate(model, drive, first.state(), backend="opencl", precision="float64", **{**kw, "n_frames": 1})
+        # (not the same bits: the start state is normalised exactly, the kernel's q to one Newton step)
+        assert np.abs(again.points[:, 0] - r64.points[:, 1]).max() < 1e-13

@@ -8,7 +8,7 @@ import pytest
 from hairgraph import EvalContext, NodeInputError
 from hairgraph_nodes.camera.key import CameraKey
 from hairgraph_nodes.sketch._resample import resample_polyline
-from hairgraph_nodes.sketch._svg import parse_path
+from hairgraph_nodes.sketch._svg import CURVE_SAMPLES, parse_path
 from hairgraph_nodes.sketch.load import SketchLoad
 
 
@@ -83,6 +83,66 @@ def test_svg_path_commands():
     p = parse_path("m 0 0 l 10 0 h 5 v 5 Q 20 10 25 5 z")
     assert np.allclose(p[0], [0, 0]) and np.allclose(p[1], [10, 0]) and np.allclose(p[2], [15, 0])
     assert np.allclose(p[-1], [0, 0])
+
+
+def test_svg_arc_path_loads_on_its_ellipse():
+    # a half circle of radius 50 about (100, 100) from its top to its bottom, clockwise (sweep 1):
+    # through (150, 100); then a relative arc of a 2:1 ellipse rotated 90 degrees back up
+    p = parse_path("M 100 50 A 50 50 0 0 1 100 150 a 40 20 90 0 1 0 -80")
+    first = p[: CURVE_SAMPLES + 1]
+    assert np.allclose(first[0], [100, 50]) and np.allclose(first[-1], [100, 150])
+    assert np.allclose(np.linalg.norm(first - [100, 100], axis=1), 50.0)
+    assert np.all(first[:, 0] >= 100 - 1e-9) and np.isclose(first[:, 0].max(), 150, atol=0.5)
+    second = p[CURVE_SAMPLES + 1 :]
+    assert len(second) == CURVE_SAMPLES and np.allclose(second[-1], [100, 70])
+    # the ellipse's major axis (40) lies along y after the 90 degree rotation: centre (100, 110)
+    rel = second - [100, 110]
+    assert np.allclose((rel[:, 0] / 20) ** 2 + (rel[:, 1] / 40) ** 2, 1.0)
+    # zero radii: the straight line the SVG spec makes of it
+    assert np.allclose(parse_path("M 0 0 A 0 5 0 0 1 10 0"), [[0, 0], [10, 0]])
+
+
+def test_svg_transformed_group_and_arc_load_to_the_right_pixels(tmp_path):
+    svg = (
+        '<svg xmlns="http://www.w3.org/2000/svg" width="640" height="480" viewBox="0 0 640 480">'
+        '<g transform="translate(300 100) rotate(90)"><g transform="scale(2)">'
+        '<path id="bang_c" transform="translate(5 0)" d="M 0 0 L 10 0 A 10 10 0 0 1 30 0"/></g></g>'
+        '<path id="back_01" transform="matrix(1 0 0 1 10 20) skewX(45)" d="M 0 0 V 30"/></svg>'
+    )
+    (tmp_path / "t.svg").write_text(svg)
+    (tmp_path / "t.svg.json").write_text(json.dumps({"width": 640, "height": 480, "frame": 3, "camera": CAM}))
+    from hairgraph_nodes.sketch._svg import read_svg
+
+    strands, _ = read_svg(svg)
+    # x' = 300 - 2 y, y' = 100 + 2 (x + 5): the path's points, the arc's top at (20, -10) included
+    bang = strands["bang_c"]
+    assert np.allclose(bang[0], [300, 110]) and np.allclose(bang[1], [300, 130]) and np.allclose(bang[-1], [300, 170])
+    arc = bang[2:]
+    assert np.allclose(np.linalg.norm(arc - [300, 150], axis=1), 20.0)  # radius 10, scaled by 2
+    assert np.isclose(arc[:, 0].max(), 320, atol=0.5)  # the arc's top (y = -10) lands at x' = 320
+    # skewX(45) moves the tip of the vertical stroke 30 px right
+    assert np.allclose(strands["back_01"], [[10, 20], [40, 50]])
+    sk = load(tmp_path, ["t.svg"])["sketches"].sketches[0]
+    assert sk.lock_ids == ("bang_c", "back_01") and np.allclose(sk.points[0, 0], [300, 110])
+    assert np.allclose(sk.points[0, -1], [300, 170])
+
+
+@pytest.mark.parametrize(
+    "element,msg",
+    [
+        ('<path id="bang_c" d="M 0 0 L 3"/>', r"<path id='bang_c'>: malformed path data"),
+        ('<path id="bang_c" d="10 10 L 3 4"/>', r"<path id='bang_c'>: path data must start with a command"),
+        ('<path id="bang_c" transform="warp(2)" d="M 0 0 L 3 4"/>', r"<path id='bang_c'>: unsupported transform warp"),
+        ('<g transform="rotate(a)"><path id="bang_c" d="M 0 0 L 3 4"/></g>', r"<g>: malformed transform"),
+        ('<path d="M 0 0 L 3 4"/>', "without an id"),
+    ],
+)
+def test_svg_bad_elements_are_one_clear_line(tmp_path, element, msg):
+    (tmp_path / "b.svg").write_text(f'<svg xmlns="http://www.w3.org/2000/svg">{element}</svg>')
+    (tmp_path / "b.svg.json").write_text(json.dumps({"width": 64, "height": 48, "frame": 0, "camera": CAM}))
+    with pytest.raises(NodeInputError, match=msg) as e:
+        load(tmp_path, ["b.svg"])
+    assert str(e.value).startswith("b.svg: ") and "\n" not in str(e.value)
 
 
 def test_svg_entities_refused(tmp_path):
