@@ -4,7 +4,9 @@ camera: each stroke starts at the lock's root, follows the lock's rest direction
 the root and sweeps toward where the wind pushes it, more toward the tip, with a little
 flutter and the hand's wobble, drawn with a handful of unevenly spaced clicks. They are
 drawn from an intent (wind direction, strength, flutter per key), never traced from a
-simulated frame. Run: ``.venv/bin/python graphs/_make_graphs.py``.
+simulated frame. Run: ``.venv/bin/python graphs/_make_graphs.py``; with ``--positions``
+it only moves the nodes of every graphs/*.hgraph to where the editor's "Lay out graph"
+puts them (after a node type gained or lost a port, say), changing nothing else.
 """
 
 from __future__ import annotations
@@ -15,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 import hairgraph
+from hairgraph.layout import layered_positions
 from hairgraph.types.sketch import segment_angles, wrap_angle
 from hairgraph_nodes.camera._pinhole import make_camera, project
 
@@ -187,17 +190,9 @@ def pipeline(g, head, layout, sketch_paths, *, name, database=SIDE_WIND, camera=
         wires += [("sketches.keys", "track.keys")]
     for a, b in wires:
         g.connect(a, b)
-    # Where the editor draws each node: the model and the database, the sketches and the
-    # match on top; the shot, its rendering and exports below (columns of 240, rows of 150).
-    grid = {
-        "head": (0, 0), "strands": (1, 0), "sim": (2, 0), "project": (3, 0), "find": (4, 0), "deform": (5, 0),
-        "impulses": (1, 1), "camera": (0, 2), "sketches": (1, 2), "track": (2, 2),
-        "transition": (0, 3.3), "twos": (1, 3.3), "thickness": (2, 3.3), "toon": (3, 3.3), "frames": (4, 3.3),
-        "video": (5, 3.3), "svg": (2, 4.4), "usd": (3, 4.4),
-    }  # fmt: skip
-    for nid, (col, row) in grid.items():
-        if nid in g.nodes:
-            g.set_ui(nid, pos=[240.0 * col, 150.0 * row])
+    # Where the editor draws each node: its "Lay out graph" layout, wires left to right.
+    for nid, (x, y) in layered_positions(g).items():
+        g.set_ui(nid, pos=[x, y])
     # tests/test_example_graphs.py runs every example with these (a small database, small frames)
     g.ui["test_overrides"] = {
         "impulses.grid_directions": 4,
@@ -278,5 +273,21 @@ def main():
     hairgraph.save(g, HERE / "second_character.hgraph")
 
 
+def lay_out_files(paths):
+    """Set every node's ``ui.pos`` in the .hgraph files ``paths`` to ``layered_positions``;
+    the rest of each file stays byte for byte (the files are hairgraph.save's JSON)."""
+    for path in paths:
+        g = hairgraph.load(path)
+        doc = json.loads(Path(path).read_text())
+        for nid, (x, y) in layered_positions(g).items():
+            doc["nodes"][nid].setdefault("ui", {})["pos"] = [x, y]
+        Path(path).write_text(json.dumps(doc, indent=2, sort_keys=False, allow_nan=False) + "\n")
+
+
 if __name__ == "__main__":
-    main()
+    import sys
+
+    if sys.argv[1:] == ["--positions"]:
+        lay_out_files(sorted(HERE.glob("*.hgraph")))
+    else:
+        main()

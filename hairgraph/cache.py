@@ -176,6 +176,7 @@ class DiskCache:
         self.dropped: list[str] = []  # keys of corrupt entries found and removed
         self.evicted = 0  # entries this instance deleted to stay under the limit
         self.written = 0  # entries this instance wrote
+        self.written_bytes = 0  # and their bytes on disk
 
     def _path(self, key: str) -> Path:
         if not key.isalnum():
@@ -232,6 +233,7 @@ class DiskCache:
         header = _HEADER.pack(MAGIC, hashlib.sha256(payload).digest(), len(payload))
         atomic_write_bytes(p, header + payload)
         self.written += 1
+        self.written_bytes += size
         self._after_write(p, size)
         return True
 

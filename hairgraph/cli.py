@@ -99,7 +99,14 @@ def _report_nodes(g, res) -> list[dict]:
             rows.append(res.stats[nid].as_report())
         else:
             rows.append(
-                {"id": nid, "type": g.nodes[nid].type_id, "seconds": 0.0, "cached": True, "cache": "not needed"}
+                {
+                    "id": nid,
+                    "type": g.nodes[nid].type_id,
+                    "status": "not needed",
+                    "seconds": 0.0,
+                    "cached": True,
+                    "cache": "not needed",
+                }
             )
     return rows
 
@@ -117,15 +124,17 @@ def _report_values(ev, g, res) -> dict:
     ]
     if not wanted:
         return {}
-    extra = ev.evaluate(wanted)
+    extra = ev.evaluate(wanted, frames=res.frames)
     return {nid: vals for nid, vals in extra.outputs.items() if nid not in res.outputs}
 
 
 def cmd_run(args) -> int:
     from .cache import DiskCache, atomic_write_bytes
     from .evaluate import Evaluator
+    from .frame_set import format_frames, parse_frames
 
     g = _load_with_sets(args)
+    frames = parse_frames(args.frames) if args.frames is not None else None
     disk = None if args.no_cache else DiskCache(args.cache, limit_bytes=_cache_size(args))
     out = Path(args.out)
     if out.exists() and not out.is_dir():
@@ -149,7 +158,7 @@ def cmd_run(args) -> int:
     ev.subscribe(ProgressPrinter(quiet=args.quiet))
     t0 = time.perf_counter()
     try:
-        res = ev.evaluate()
+        res = ev.evaluate(frames=frames)
     finally:
         if executor is not None:
             executor.close()
@@ -159,6 +168,7 @@ def cmd_run(args) -> int:
     report = {
         "graph": str(args.file),
         "seconds": round(wall, 6),
+        "frames": format_frames(frames),
         "nodes": _report_nodes(g, res),
         **_collect_report_sections({**_report_values(ev, g, res), **res.outputs}),
     }
@@ -169,7 +179,7 @@ def cmd_run(args) -> int:
         print(json.dumps(report, indent=2))
     computed = sum(1 for s in res.stats.values() if s.cached is None and not s.error)
     cached = sum(1 for s in res.stats.values() if s.cached)
-    roots = [nid for nid, reason in sorted(res.errors.items()) if not reason.startswith("not computed")]
+    roots = res.failed_roots()
     if roots:  # an error is one line, whatever else went right: the rest is in report.json
         more = f" ({len(roots) - 1} more failed: see {out / 'report.json'})" if len(roots) > 1 else ""
         reason = " ".join(res.errors[roots[0]].splitlines())
@@ -362,6 +372,12 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("file")
     r.add_argument("--out", default="out", help="folder for everything the graph writes and report.json")
     r.add_argument("--set", action="append", metavar="NODE.PARAM=VALUE", help="override a parameter (JSON value)")
+    r.add_argument(
+        "--frames",
+        metavar="LIST",
+        default=None,
+        help="render and write only these shot frames, counted from 0 like key frames: 10-19, 0,12,24, 0-119:2",
+    )
     c = r.add_mutually_exclusive_group()
     c.add_argument("--cache", metavar="DIR", default=None, help="disk cache folder (default: the user cache dir)")
     c.add_argument("--no-cache", action="store_true", help="use no disk cache")
@@ -428,7 +444,7 @@ def build_parser() -> argparse.ArgumentParser:
     e.set_defaults(fn=cmd_editor)
 
     b = sub.add_parser("bench", help="benchmarks, each against its peer in the same run")
-    b.add_argument("name", nargs="?", default="engine", choices=("engine", "sim", "pipeline"))
+    b.add_argument("name", nargs="?", default="engine", choices=("engine", "sim", "pipeline", "editor"))
     b.add_argument("--json", action="store_true")
     b.add_argument("--repeats", type=int, default=None)
     b.add_argument("--save", metavar="FILE.npy", default=None)

@@ -2,8 +2,10 @@
 
 It is the node's only window on the world outside its inputs and parameters:
 progress reports, cooperative cancellation, warnings, input paths resolved relative to
-the graph file, and output paths confined to the run's ``--out`` folder. Nodes never
-print; they call ``ctx.progress``.
+the graph file, output paths confined to the run's ``--out`` folder, the shot frames the
+evaluation asks for (``frames``, for frame-aware nodes) and a cache of per-frame pieces
+(``lookup_piece``, ``store_piece``) so a frame computed once, for any request, is not computed again.
+Nodes never print; they call ``ctx.progress``.
 """
 
 from __future__ import annotations
@@ -34,6 +36,9 @@ class EvalContext:
         executor=None,
         disk=None,
         node_key: str = "",
+        frames: tuple[int, ...] | None = None,
+        memory=None,
+        piece_scope: str = "",
     ):
         self.node_id = node_id
         self.base_dir = Path(base_dir) if base_dir else Path.cwd()
@@ -45,6 +50,11 @@ class EvalContext:
         self._executor = executor
         self._disk = disk
         self.node_key = node_key
+        # The shot frames asked for (sorted, distinct), or None for the whole shot.
+        self.frames = frames
+        self._memory = memory
+        self._piece_scope = piece_scope  # the node type and version: pieces of one type only
+        self.pieces = {"reused": 0, "computed": 0}
         self.written: list[Path] = []  # every output path handed out: a side effect's files
 
     # progress and cancellation -------------------------------------------------
@@ -68,10 +78,14 @@ class EvalContext:
             self._on_warning(self.node_id, message)
 
     # chunked work -------------------------------------------------------------------
-    def map(self, fn: Callable, items, *, label: str = "chunks", message: str = "") -> list:
+    def map(
+        self, fn: Callable, items, *, label: str = "chunks", message: str = "", on_result: Callable | None = None
+    ) -> list:
         """``[fn(item) for item in items]``, run where the evaluation's executor says (here,
         or as tasks on a Dask cluster), with progress as chunks finish. ``fn`` must be a
-        module-level function of plain data: each chunk gives the same bits anywhere."""
+        module-level function of plain data: each chunk gives the same bits anywhere.
+        ``on_result(i, value)`` is called as each chunk finishes (keep its pieces at once:
+        a cancelled evaluation then loses only the chunks in flight)."""
         from .distributed import LocalExecutor, chunk_keys
 
         items = list(items)
@@ -80,7 +94,9 @@ class EvalContext:
         done = [0]
         where = executor.describe()
 
-        def on_done(i, n):
+        def on_done(i, n, value):
+            if on_result is not None:
+                on_result(i, value)
             done[0] += 1
             self.progress(done[0] / n, f"{message + ': ' if message else ''}{label} {done[0]}/{n} ({where})")
 
@@ -88,6 +104,47 @@ class EvalContext:
         # the unit of work that other machines and later runs can reuse.
         disk = self._disk if executor.name != "local" else None
         return executor.map(fn, items, keys=keys, disk=disk, on_done=on_done, cancelled=lambda: self.cancelled)
+
+    # frames ---------------------------------------------------------------------
+    def shot_frames(self, n_frames: int):
+        """(N,) int64, the frames of a shot of ``n_frames`` this evaluation asks for (all
+        of them unless a frame range was asked for); a request past the shot's end is
+        refused (NodeInputError, one line)."""
+        from .frame_set import frames_in_shot
+
+        return frames_in_shot(self.frames, n_frames)
+
+    def _piece_key(self, content_digest: str) -> str:
+        import hashlib
+
+        return hashlib.sha256(f"piece1|{self._piece_scope}|{content_digest}".encode()).hexdigest()
+
+    def lookup_piece(self, content_digest: str):
+        """A per-frame piece of this node's work (a drawing, a frame's meshes) that an
+        earlier request made, from the evaluation's memory or disk cache, or None. The
+        digest is the node's to compute from everything the piece depends on (its own
+        inputs, not upstream keys), so a piece whose inputs did not change is reused
+        whatever else changed in the shot."""
+        key = self._piece_key(content_digest)
+        for cache in (self._memory, self._disk):
+            if cache is None:
+                continue
+            value = cache.get(key)
+            if value is not None:
+                if cache is self._disk and self._memory is not None:
+                    self._memory.put(key, value)
+                self.pieces["reused"] += 1
+                return value
+        return None
+
+    def store_piece(self, content_digest: str, value) -> None:
+        """Keep a piece made now (see ``lookup_piece``) in the memory and disk caches."""
+        key = self._piece_key(content_digest)
+        self.pieces["computed"] += 1
+        if self._memory is not None:
+            self._memory.put(key, value)
+        if self._disk is not None:
+            self._disk.put(key, value)
 
     # files ---------------------------------------------------------------------
     def resolve_input(self, path: str) -> Path:

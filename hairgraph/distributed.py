@@ -42,7 +42,7 @@ class LocalExecutor:
                 if disk is not None:
                     disk.put(keys[i], value)
             out.append(value)
-            on_done(i, len(items))
+            on_done(i, len(items), value)
         return out
 
     def close(self) -> None:
@@ -101,7 +101,7 @@ class DaskExecutor:
             hit = disk.get(keys[i]) if disk is not None else None
             if hit is not None:
                 out[i] = hit
-                on_done(i, len(items))
+                on_done(i, len(items), hit)
                 continue
             fut = self.client.submit(
                 _run_chunk,
@@ -120,7 +120,7 @@ class DaskExecutor:
                     raise Cancelled("cancelled")
                 i = pending[fut]
                 out[i] = fut.result()
-                on_done(i, len(items))
+                on_done(i, len(items), out[i])
         finally:
             for fut in pending:
                 if not fut.done():

@@ -8,6 +8,15 @@ forgotten only for what a graph change dirties (the node and its descendants), s
 unchanged re-evaluation costs a dictionary lookup per requested output. A pull walks
 upstream only until it meets a cached value (memory first, then disk). A failing node
 reports its id and reason; everything that does not depend on it still evaluates.
+
+An evaluation may ask for some shot frames only (``frames``), as Houdini cooks the
+frames asked for: frame-aware nodes (``NodeType.frame_aware``: meshes, drawings,
+exported frames) then compute just those, and the keys of those nodes and of
+everything downstream of them name the frames, so a partial result never stands in
+for a whole one. Frame-aware nodes keep their work per frame (``EvalContext.
+lookup_piece``), so the whole shot after a range (or a range after the whole shot)
+reuses every frame already made; their whole outputs are kept in memory only, as the
+pieces are what the disk holds.
 """
 
 from __future__ import annotations
@@ -20,6 +29,7 @@ import time
 import traceback
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from enum import StrEnum
 from pathlib import Path
 from typing import Any
 
@@ -33,24 +43,57 @@ from .graph import Graph
 KEY_SCHEME = "hgkey1"
 
 
+class NodeStatus(StrEnum):
+    """What one evaluation did with a node (the report's and the editor's one vocabulary)."""
+
+    COMPUTED = "computed"  # its compute ran now
+    MEMORY = "memory"  # served from the in-memory cache
+    DISK = "disk"  # served from the disk cache
+    FAILED = "failed"  # its compute raised (``error``; ``bad_input`` when it refused its input)
+    INCOMPLETE = "incomplete"  # a required input is not connected
+    BLOCKED = "blocked"  # not computed: a node upstream of it failed
+
+
+CACHE_HITS = (NodeStatus.MEMORY, NodeStatus.DISK)
+
+
 @dataclass(slots=True)
 class NodeStats:
     id: str
     type: str
     seconds: float = 0.0
-    cached: str | None = None  # None: computed now; "memory" or "disk": served from cache
+    status: NodeStatus = NodeStatus.COMPUTED
     error: str | None = None
     warnings: list[str] = field(default_factory=list)
     bad_input: bool = False  # the node refused its data or files (NodeInputError), no bug
+    pieces: dict | None = None  # a frame-aware node's per-frame pieces: {"reused": n, "computed": m}
+
+    @property
+    def cached(self) -> str | None:
+        """ "memory" or "disk" when served from a cache, else None."""
+        return self.status.value if self.status in CACHE_HITS else None
+
+    @property
+    def failed_here(self) -> bool:
+        """The node itself failed or lacks an input (not merely blocked by one upstream)."""
+        return self.status in (NodeStatus.FAILED, NodeStatus.INCOMPLETE)
 
     def as_report(self) -> dict:
-        d = {"id": self.id, "type": self.type, "seconds": round(self.seconds, 6), "cached": self.cached is not None}
+        d = {
+            "id": self.id,
+            "type": self.type,
+            "status": self.status.value,
+            "seconds": round(self.seconds, 6),
+            "cached": self.cached is not None,
+        }
         if self.cached:
             d["cache"] = self.cached
         if self.error:
             d["error"] = self.error
         if self.warnings:
             d["warnings"] = list(self.warnings)
+        if self.pieces and any(self.pieces.values()):
+            d["per_frame"] = {"reused": int(self.pieces["reused"]), "computed": int(self.pieces["computed"])}
         return d
 
 
@@ -62,10 +105,16 @@ class EvalResult:
     stats: dict[str, NodeStats]
     errors: dict[str, str]
     outputs: dict[str, dict[str, Any]]  # node id -> all of its outputs, for nodes visited
+    frames: tuple[int, ...] | None = None  # the shot frames asked for; None: the whole shot
 
     @property
     def ok(self) -> bool:
         return not self.errors
+
+    def failed_roots(self) -> list[str]:
+        """Nodes that failed themselves (or lack an input), sorted: what to report
+        first; the nodes they blocked are not among them."""
+        return sorted(nid for nid in self.errors if nid in self.stats and self.stats[nid].failed_here)
 
 
 def _freeze(value: Any) -> Any:
@@ -115,6 +164,9 @@ class Evaluator:
         self._fingerprints: dict[str, Any] = {}
         self._fp_nodes: list[str] = []
         self._fp_revision = -1
+        self._frame_dependent: set[str] = set()
+        self._fd_revision = -1
+        self._frames: tuple[int, ...] | None = None
         self.cancel_event = threading.Event()
         self._listeners: list[Callable[[str, dict], None]] = []
         self._unsubscribe = graph.subscribe(self._on_graph_change)
@@ -195,7 +247,7 @@ class Evaluator:
                 KEY_SCHEME,
                 t.type_id,
                 t.version,
-                getattr(t, "content_hash", ""),
+                t.content_hash,
                 n.params,
                 self._fingerprints.get(nid),
                 [[e.dst_port, self._keys[e.src], e.src_port] for e in g.input_edges(nid)],
@@ -206,11 +258,34 @@ class Evaluator:
             self._keys[nid] = hashlib.sha256(blob.encode()).hexdigest()
         return self._keys[node_id]
 
-    # evaluation ------------------------------------------------------------------------
-    def evaluate(self, targets: list[str] | None = None) -> EvalResult:
-        """Evaluate ``targets`` ("node" or "node.port"; default: every sink). Never raises
-        for a node's failure (see ``EvalResult.errors``); raises Cancelled if cancelled."""
+    def _frame_key(self, node_id: str) -> str:
+        """The key a node's output is cached under in this evaluation: its key, and for
+        a frame request the frames too where the node or anything upstream of it is
+        frame-aware (its output then holds only those frames)."""
+        k = self.key(node_id)
+        if self._frames is None:
+            return k
         g = self.graph
+        if self._fd_revision != g.revision:
+            aware = [nid for nid, n in g.nodes.items() if n.type.frame_aware]
+            self._frame_dependent = set(aware).union(*(g.downstream(nid) for nid in aware)) if aware else set()
+            self._fd_revision = g.revision
+        if node_id not in self._frame_dependent:
+            return k
+        from .frame_set import format_frames
+
+        return hashlib.sha256(f"{k}|frames|{format_frames(self._frames)}".encode()).hexdigest()
+
+    # evaluation ------------------------------------------------------------------------
+    def evaluate(self, targets: list[str] | None = None, frames=None) -> EvalResult:
+        """Evaluate ``targets`` ("node" or "node.port"; default: every sink), for the
+        shot frames ``frames`` (None: the whole shot; else frame numbers from 0, any
+        iterable or a ``run --frames`` string). Never raises for a node's failure (see
+        ``EvalResult.errors``); raises Cancelled if cancelled."""
+        from .frame_set import normalize_frames
+
+        g = self.graph
+        self._frames = normalize_frames(frames)
         self.cancel_event.clear()
         wanted: list[tuple[str, str | None]] = []
         for t in targets if targets is not None else g.sinks():
@@ -233,7 +308,7 @@ class Evaluator:
                 stack.pop()
                 continue
             n = g.nodes[nid]
-            key = self.key(nid)
+            key = self._frame_key(nid)
             if nid not in expanded:
                 hit = self._lookup(nid, key)
                 if hit is not None:
@@ -255,8 +330,10 @@ class Evaluator:
             st = NodeStats(nid, n.type_id)
             if failed_up:
                 st.error = f"not computed: upstream node {failed_up[0]!r} failed"
+                st.status = NodeStatus.BLOCKED
             elif missing:
                 st.error = f"required input {missing[0]!r} is not connected"
+                st.status = NodeStatus.INCOMPLETE
             if st.error:
                 errors[nid] = st.error
                 stats[nid] = st
@@ -278,7 +355,7 @@ class Evaluator:
             if nid in outputs:
                 for p in [port] if port else list(g.nodes[nid].type.outputs):
                     values[(nid, p)] = outputs[nid][p]
-        return EvalResult(values=values, stats=stats, errors=errors, outputs=outputs)
+        return EvalResult(values=values, stats=stats, errors=errors, outputs=outputs, frames=self._frames)
 
     def _lookup(self, nid: str, key: str):
         n = self.graph.nodes[nid]
@@ -286,10 +363,10 @@ class Evaluator:
             return self._lookup_side_effect(nid, key)
         value = self.memory.get(key)
         if value is not None:  # the hot path of an unchanged re-evaluation: keep it bare
-            return value, NodeStats(nid, n.type.type_id, 0.0, "memory")
+            return value, NodeStats(nid, n.type.type_id, 0.0, NodeStatus.MEMORY)
         t0 = time.perf_counter()
         source = "memory"
-        if value is None and self.disk is not None:
+        if value is None and self.disk is not None and not n.type.frame_aware:
             value = self.disk.get(key)
             source = "disk"
             if value is not None:
@@ -297,7 +374,7 @@ class Evaluator:
                 self.memory.put(key, value)
         if value is None:
             return None
-        st = NodeStats(nid, n.type_id, seconds=time.perf_counter() - t0, cached=source)
+        st = NodeStats(nid, n.type_id, seconds=time.perf_counter() - t0, status=NodeStatus(source))
         self._emit("node_cached", node=nid, stats=st)
         return value, st
 
@@ -320,7 +397,7 @@ class Evaluator:
             if stat.st_size != size or stat.st_mtime_ns != mtime:
                 return None
         n = self.graph.nodes[nid]
-        st = NodeStats(nid, n.type_id, seconds=time.perf_counter() - t0, cached=source)
+        st = NodeStats(nid, n.type_id, seconds=time.perf_counter() - t0, status=NodeStatus(source))
         self._emit("node_cached", node=nid, stats=st)
         return record["outputs"], st
 
@@ -337,6 +414,9 @@ class Evaluator:
             executor=self.executor,
             disk=self.disk,
             node_key=key,
+            frames=self._frames if nt.frame_aware else None,
+            memory=self.memory,
+            piece_scope=f"{nt.type_id}@{nt.version}",
         )
         ctx.check_cancelled()
         self._emit("node_started", node=nid)
@@ -356,12 +436,14 @@ class Evaluator:
         except Exception as e:
             st.seconds = time.perf_counter() - t0
             st.error = _reason(e)
+            st.status = NodeStatus.FAILED
             st.bad_input = isinstance(e, NodeInputError)
             st.warnings = ctx.warnings
             self._emit("node_failed", node=nid, stats=st)
             return None
         st.seconds = time.perf_counter() - t0
         st.warnings = ctx.warnings
+        st.pieces = dict(ctx.pieces)
         _freeze(result)
         if nt.side_effect:
             files = []
@@ -376,24 +458,25 @@ class Evaluator:
                 self.disk.put(key, {"outputs": result, "files": files})
         else:
             self.memory.put(key, result)
-            if self.disk is not None:
+            if self.disk is not None and not nt.frame_aware:
                 self.disk.put(key, result)
         self._emit("node_finished", node=nid, stats=st)
         return result
 
-    def pull(self, *refs: str):
-        """Values for "node.port" refs; raises NodeFailed for the first failed one."""
+    def pull(self, *refs: str, frames=None):
+        """Values for "node.port" refs (for the shot ``frames``, as ``evaluate`` takes
+        them); raises NodeFailed for the first failed one."""
         if not refs:
             raise GraphError("evaluate needs at least one 'node.port'")
         for r in refs:
             if "." not in r:
                 raise GraphError(f"{r!r} must look like 'node.port'")
-        res = self.evaluate(list(refs))
+        res = self.evaluate(list(refs), frames=frames)
         out = []
         for r in refs:
             nid, port = r.split(".", 1)
             if (nid, port) not in res.values:
-                failed = next((k for k in res.errors if not res.errors[k].startswith("not computed")), nid)
+                failed = next(iter(res.failed_roots()), nid)
                 raise NodeFailed(failed, res.errors.get(failed, "not computed"))
             out.append(res.values[(nid, port)])
         return out[0] if len(out) == 1 else tuple(out)

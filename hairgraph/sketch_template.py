@@ -71,7 +71,7 @@ def _pull(ev, refs: list[str]) -> list:
     for r in refs:
         nid, port = r.split(".", 1)
         if (nid, port) not in res.values:
-            roots = [k for k in sorted(res.errors) if not res.errors[k].startswith("not computed")] or [nid]
+            roots = res.failed_roots() or [nid]
             failed = roots[0]
             reason = res.errors.get(failed, "not computed")
             st = res.stats.get(failed)

@@ -122,12 +122,26 @@ def bench_match(repeats: int) -> tuple[dict, dict, dict]:
     return results, ratios, info
 
 
+FRAME_RANGE = "10-19"
+
+
+def _render_seconds(graph, res) -> float:
+    """Seconds of the frame-aware nodes (meshes, drawings, exported frames) in a run."""
+    return sum(st.seconds for nid, st in res.stats.items() if graph.nodes[nid].type.frame_aware)
+
+
 def bench_graph(repeats: int) -> tuple[dict, dict, dict]:
+    """wind_demo (graphs/, beside the package in a checkout): cold (memory cache only),
+    unchanged, after changing c, a cold run of ``--frames 10-19`` (its render against the
+    whole shot's), and the bytes a cold run writes to an empty disk cache."""
     import hairgraph
+    from hairgraph.cache import DiskCache
     from hairgraph.evaluate import Evaluator
 
     path = Path(__file__).resolve().parent.parent / "graphs" / "wind_demo.hgraph"
-    colds, recache, rechange = [], [], []
+    if not path.exists():
+        raise RuntimeError(f"{path} is not here: the pipeline benchmark runs in a checkout of hairgraph")
+    colds, recache, rechange, part_runs, renders, part_renders = [], [], [], [], [], []
     recomputed = []
     frames = None
     out = tempfile.TemporaryDirectory(prefix="hairgraph-bench-")
@@ -139,6 +153,7 @@ def bench_graph(repeats: int) -> tuple[dict, dict, dict]:
         colds.append(time.perf_counter() - t0)
         if r.errors:
             raise RuntimeError(f"wind_demo failed: {r.errors}")
+        renders.append(_render_seconds(g, r))
         frames = r.outputs["transition"]["animation"].n_frames
         t0 = time.perf_counter()
         ev.evaluate()
@@ -148,27 +163,55 @@ def bench_graph(repeats: int) -> tuple[dict, dict, dict]:
         r = ev.evaluate()
         rechange.append(time.perf_counter() - t0)
         recomputed = sorted(nid for nid, st in r.stats.items() if st.cached is None)
+
+        g = hairgraph.load(path)
+        ev = Evaluator(g, out_dir=out.name)  # cold again: nothing of the whole run to reuse
+        t0 = time.perf_counter()
+        r = ev.evaluate(frames=FRAME_RANGE)
+        part_runs.append(time.perf_counter() - t0)
+        if r.errors:
+            raise RuntimeError(f"wind_demo --frames {FRAME_RANGE} failed: {r.errors}")
+        part_renders.append(_render_seconds(g, r))
+    with tempfile.TemporaryDirectory(prefix="hairgraph-bench-cache-") as cache_dir:
+        disk = DiskCache(cache_dir)
+        r = Evaluator(hairgraph.load(path), out_dir=out.name, disk=disk).evaluate()
+        cache_bytes = disk.written_bytes
     out.cleanup()
-    cold, cache, change = (statistics.median(x) for x in (colds, recache, rechange))
+    med = statistics.median
+    cold, cache, change, part = (med(x) for x in (colds, recache, rechange, part_runs))
+    render, part_render = med(renders), med(part_renders)
+    n_part = len(range(10, 20))
     results = {
         "wind_demo_cold": _entry(cold, frames, "frames/s", repeats),
         "wind_demo_rerun_cached": _entry(cache, frames, "frames/s", repeats),
         "wind_demo_rerun_changed_c": _entry(change, frames, "frames/s", repeats),
+        "wind_demo_frames_10_19_cold": _entry(part, n_part, "frames/s", repeats),
+        "wind_demo_render_all_frames": _entry(render, frames, "frames/s", repeats),
+        "wind_demo_render_frames_10_19": _entry(part_render, n_part, "frames/s", repeats),
     }
     ratios = {
         "paper_120_frames_5_min/wind_demo_cold": PAPER_SECONDS_120_FRAMES * (frames / 120.0) / cold,
         "wind_demo_cold/wind_demo_rerun_changed_c": cold / change,
+        "wind_demo_rerun_changed_c/wind_demo_cold": change / cold,  # the issue's bound: <= 0.30
         "wind_demo_cold/wind_demo_rerun_cached": cold / max(cache, 1e-9),
+        "render_frames_10_19/render_all_frames": part_render / render,  # the issue's bound: <= 0.25
     }
-    info = {"recomputed_after_changing_c": recomputed, "frames": frames}
+    info = {
+        "recomputed_after_changing_c": recomputed,
+        "frames": frames,
+        "cold_run_cache_bytes_written": cache_bytes,  # the issue's bound: <= 100 MB
+        "render_nodes": "the frame-aware nodes: render.thickness, render.toon and the exports",
+    }
     return results, ratios, info
 
 
 def bench_render(repeats: int) -> tuple[dict, dict, dict]:
-    """render.toon's seconds per frame at 1280x720 on a demo-like shot (nodes/render/_bench)."""
+    """render.toon's seconds per drawing at 1280x720 on a demo-like shot, a plain pyrender
+    FLAT render of the same meshes measured in the same run, and their ratio (the
+    issue's bound: 2.5); see nodes/render/_bench."""
     from hairgraph_nodes.render._bench import render_bench
 
-    return render_bench(repeats=repeats), {}, {}
+    return render_bench(repeats=repeats)
 
 
 def run_pipeline_bench(repeats: int = 3) -> dict:

@@ -59,12 +59,12 @@ def test_chunks_cached_by_workers_are_reused(cluster, tmp_path):
     keys = [f"{i:064x}" for i in range(6)]
     done = []
     out = cluster.map(
-        square_or_die, items, keys=keys, disk=disk, on_done=lambda i, n: done.append(i), cancelled=lambda: False
+        square_or_die, items, keys=keys, disk=disk, on_done=lambda i, n, value: done.append(i), cancelled=lambda: False
     )
     assert [o["value"] for o in out] == [i * i for i in range(6)]
     # a later run finds every chunk in the cache and submits nothing
     before = cluster.client.run_on_scheduler(lambda dask_scheduler: len(dask_scheduler.tasks))
-    again = cluster.map(square_or_die, items, keys=keys, disk=disk, on_done=lambda i, n: None, cancelled=lambda: False)
+    again = cluster.map(square_or_die, items, keys=keys, disk=disk, on_done=lambda i, n, value: None, cancelled=lambda: False)
     assert [o["value"] for o in again] == [o["value"] for o in out]
     assert cluster.client.run_on_scheduler(lambda dask_scheduler: len(dask_scheduler.tasks)) <= before
 
@@ -77,7 +77,7 @@ def test_a_worker_dying_mid_run_costs_a_retry_not_the_run(cluster, tmp_path):
         items,
         keys=[f"{i + 100:064x}" for i in range(8)],
         disk=None,
-        on_done=lambda i, n: None,
+        on_done=lambda i, n, value: None,
         cancelled=lambda: False,
     )
     assert marker.exists()  # a worker really died

@@ -25,10 +25,13 @@ SMALL = {  # a small database: the rules, not the look, are under test
 
 
 def users_head() -> trimesh.Trimesh:
-    """The second built-in head as someone's file: 27 units tall, off-centre, a few
-    faces missing (not watertight), a hair clip at the back as a second part."""
-    m = trimesh.load(ROOT / "nodes" / "mesh" / "assets" / "head2.ply", process=False)
-    m = trimesh.Trimesh(m.vertices * 137.0 + [40.0, -12.0, 7.5], m.faces[10:], process=False)
+    """The second built-in head (its head part, without the neck) as someone's file: 27
+    units tall, off-centre, a few faces missing (not watertight), a hair clip at the back
+    as a second part."""
+    from hairgraph_nodes.mesh.load_head import builtin_head_part
+
+    v, f = builtin_head_part("builtin:head2")
+    m = trimesh.Trimesh(v * 137.0 + [40.0, -12.0, 7.5], f[10:], process=False)
     assert not m.is_watertight
     clip = trimesh.creation.icosphere(subdivisions=2, radius=3.0)
     clip.apply_translation([40.0, -8.0, -5.5])  # at the back of the head

@@ -18,7 +18,7 @@ def write_user_head(path, texture: np.ndarray | None = None) -> trimesh.Trimesh:
     """Write the head to ``path`` (any format trimesh exports); texture: (H, W, 3) uint8
     or None (the painted face). Returns the head part as written."""
     from hairgraph import EvalContext
-    from hairgraph_nodes.mesh.load_head import LoadHead
+    from hairgraph_nodes.mesh.load_head import LoadHead, builtin_head_part
 
     h = LoadHead().compute(
         path="builtin:head2",
@@ -29,10 +29,15 @@ def write_user_head(path, texture: np.ndarray | None = None) -> trimesh.Trimesh:
         fit_height=0.0,
         ctx=EvalContext("make_user_head"),
     )["head"]
+    # The head without the built-in's neck: a user's head file is a head, and fit_height
+    # then sizes the head itself (the README's example numbers are for a head alone).
+    part_v, part_f = builtin_head_part("builtin:head2")
+    n = len(part_v)
+    assert np.array_equal(np.asarray(h.vertices[:n]), part_v)  # the neck follows the head in the file
     image = Image.fromarray(h.texture if texture is None else texture)
     mat = trimesh.visual.material.PBRMaterial(baseColorTexture=image, baseColorFactor=[255, 255, 255, 255])
-    vis = trimesh.visual.TextureVisuals(uv=h.uv, material=mat)
-    head = trimesh.Trimesh(h.vertices * 137.0 + [40.0, -12.0, 7.5], h.faces[10:], visual=vis, process=False)
+    vis = trimesh.visual.TextureVisuals(uv=h.uv[:n], material=mat)
+    head = trimesh.Trimesh(h.vertices[:n] * 137.0 + [40.0, -12.0, 7.5], part_f[10:], visual=vis, process=False)
     clip = trimesh.creation.icosphere(subdivisions=2, radius=3.0)
     clip.apply_translation([40.0, -8.0, -5.5])
     clip.visual.face_colors = [90, 60, 140, 255]

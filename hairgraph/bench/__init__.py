@@ -72,6 +72,12 @@ def run(name: str, *, repeats: int | None = None, options: dict | None = None) -
                 "the pipeline benchmark needs the matching and render nodes, not in this version"
             ) from None
         return run_pipeline_bench(repeats=repeats or 3)
+    if name == "editor":
+        try:
+            from ..editor.bench import run_editor_bench  # Qt, imported only for this benchmark
+        except ImportError as e:
+            raise InputError(f"the editor benchmark needs PySide6: {e}") from None
+        return run_editor_bench(repeats=repeats or 3)
     raise InputError(f"unknown benchmark {name!r}")
 
 

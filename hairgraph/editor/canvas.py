@@ -7,7 +7,8 @@ a command to the Document; the Graph's change event then adds the wire. Grabbing
 input picks its wire up; dropping it on another input moves it (one undo step), on empty
 space removes it, and a refused drop leaves it where it was. Double-clicking a node's
 title asks to rename it (``rename_requested``); a rename re-files the item, its wires
-and the selection under the new id (``node_renamed``). The view zooms
+and the selection under the new id (``node_renamed``). ``lay_out`` places every node
+by ``hairgraph.layout.layered_positions`` (one undo step). The view zooms
 about the cursor, pans with the middle button (or Alt+drag), box-selects on empty space,
 and frames all with F. Items cache their painting so a few hundred nodes stay fluid.
 """
@@ -29,14 +30,16 @@ from PySide6.QtWidgets import (
 
 from hairgraph.errors import HairgraphError
 from hairgraph.graph import Edge
+from hairgraph.layout import CARD_FOOTER, CARD_HEADER, CARD_ROW, CARD_WIDTH, card_height, layered_positions, port_offset
 from hairgraph.schema import type_name
 
 from . import theme
 
-NODE_W = 190.0
-HEADER_H = 26.0
-ROW_H = 20.0
-FOOTER_H = 18.0
+# The card's geometry is the layout's (hairgraph/layout.py plans with the same numbers).
+NODE_W = CARD_WIDTH
+HEADER_H = CARD_HEADER
+ROW_H = CARD_ROW
+FOOTER_H = CARD_FOOTER
 PORT_R = 5.5
 
 
@@ -108,15 +111,14 @@ class NodeItem(QGraphicsObject):
         self.setCacheMode(QGraphicsItem.DeviceCoordinateCache)
         self.setAcceptHoverEvents(True)
         self.setZValue(1)
-        rows = max(len(n.type.inputs), len(n.type.outputs), 1)
-        self.height = HEADER_H + rows * ROW_H + 6 + FOOTER_H
+        self.height = card_height(n.type)
         for i, (name, spec) in enumerate(n.type.inputs.items()):
             port = PortItem(self, name, False, type_name(spec.type), spec.optional, spec.doc)
-            port.setPos(0, HEADER_H + (i + 0.5) * ROW_H + 3)
+            port.setPos(0, port_offset(i))
             self.inputs[name] = port
         for i, (name, spec) in enumerate(n.type.outputs.items()):
             port = PortItem(self, name, True, type_name(spec.type), False, spec.doc)
-            port.setPos(NODE_W, HEADER_H + (i + 0.5) * ROW_H + 3)
+            port.setPos(NODE_W, port_offset(i))
             self.outputs[name] = port
         self._update_tooltip()
 
@@ -311,21 +313,11 @@ class GraphScene(QGraphicsScene):
             self._add_wire(e)
 
     def _auto_layout(self) -> dict:
-        """Positions for nodes saved without one: columns by depth (left to right)."""
+        """Positions for nodes saved without one: the "Lay out graph" layout."""
         g = self.doc.graph
-        missing = [n for n in g.nodes if "pos" not in g.nodes[n].ui]
-        if not missing:
+        if all("pos" in n.ui for n in g.nodes.values()):
             return {}
-        depth: dict[str, int] = {}
-        for nid in g.topological_order():
-            depth[nid] = max((depth[e.src] + 1 for e in g.input_edges(nid)), default=0)
-        rows: dict[int, int] = {}
-        out = {}
-        for nid in g.topological_order():
-            d = depth[nid]
-            out[nid] = (d * 260.0, rows.get(d, 0) * 150.0)
-            rows[d] = rows.get(d, 0) + 1
-        return out
+        return layered_positions(g)
 
     def _add_item(self, nid: str, fallback=None):
         item = NodeItem(self, nid)
@@ -428,6 +420,16 @@ class GraphScene(QGraphicsScene):
                 moves[nid] = (old, (item.pos().x(), item.pos().y()))
         self._move_start = None
         self.doc.move_nodes(moves)
+
+    def lay_out(self) -> None:
+        """Every node where ``layered_positions`` puts it, wires left to right: one undo step."""
+        target = layered_positions(self.doc.graph)
+        moves = {
+            nid: ((item.pos().x(), item.pos().y()), target[nid])
+            for nid, item in self.items_by_id.items()
+            if nid in target
+        }
+        self.doc.move_nodes(moves, text="lay out graph")
 
     # connecting -------------------------------------------------------------------
     def port_at(self, pos: QPointF) -> PortItem | None:

@@ -6,7 +6,8 @@ combo for choices; file picker for paths; colour picker; one spin box per vector
 component; JSON text for lists). The doc line, range and default are the tooltip. Edits
 go through ``Document.set_param`` (validated, undoable, merged while dragging) so values
 never live in widgets: the panel re-reads the Graph on every change event, which is
-also how undo shows up here.
+also how undo shows up here. With no node selected the panel has nothing to say: it
+tells the window (``showing_node``), which folds its dock away until a node is selected.
 """
 
 from __future__ import annotations
@@ -295,9 +296,11 @@ def _tooltip(p: Param) -> str:
 
 
 class ParamPanel(QWidget):
-    """Shows the parameters of one node (the current selection)."""
+    """Shows the parameters of one node (the current selection). ``showing_node(bool)``
+    says whether a node is shown: the window folds the panel's dock away while none is."""
 
     message = Signal(str)
+    showing_node = Signal(bool)
 
     def __init__(self, doc, parent=None):
         super().__init__(parent)
@@ -369,6 +372,7 @@ class ParamPanel(QWidget):
             if not n.type.params:
                 form.addRow(QLabel("This node has no parameters."))
         self.scroll.setWidget(self.body)
+        self.showing_node.emit(self.node_id is not None)
 
     def set_status(self, text: str):
         self.status.setText(text)

@@ -4,8 +4,9 @@ Every change the user makes goes through a ``QUndoCommand`` here that calls the
 Graph's own methods (add/remove/rename/connect/disconnect/set/set_ui), so the Graph stays the
 single source of truth: the canvas and the panels never change themselves, they redraw
 from the Graph's change events, and undo is simply the inverse Graph call. Consecutive
-edits of one parameter (a slider drag) merge into one step; a move of many nodes is one
-step; paste, "replace a wire" and "move a wire to another input" are macros.
+edits of one parameter (a slider drag) merge into one step; a move of many nodes (a
+drag, or "Lay out graph") is one step; paste, "replace a wire" and "move a wire to
+another input" are macros.
 """
 
 from __future__ import annotations
@@ -104,11 +105,12 @@ class Document(QObject):
             return
         self.undo.push(SetParamCommand(self, node_id, name, old, value))
 
-    def move_nodes(self, moves: dict) -> None:
-        """``moves``: {node id: (old (x, y), new (x, y))}."""
+    def move_nodes(self, moves: dict, text: str | None = None) -> None:
+        """``moves``: {node id: (old (x, y), new (x, y))}, one undo step (named ``text``,
+        else "move N nodes")."""
         moves = {k: v for k, v in moves.items() if list(v[0]) != list(v[1])}
         if moves:
-            self.undo.push(MoveCommand(self, moves))
+            self.undo.push(MoveCommand(self, moves, text))
 
     # clipboard ---------------------------------------------------------------------
     def copy_text(self, node_ids) -> str:
@@ -272,8 +274,8 @@ class SetParamCommand(QUndoCommand):
 
 
 class MoveCommand(QUndoCommand):
-    def __init__(self, doc: Document, moves: dict):
-        super().__init__(f"move {len(moves)} node{'s' if len(moves) > 1 else ''}")
+    def __init__(self, doc: Document, moves: dict, text: str | None = None):
+        super().__init__(text or f"move {len(moves)} node{'s' if len(moves) > 1 else ''}")
         self.doc, self.moves = doc, moves
 
     def _apply(self, which: int):

@@ -6,15 +6,17 @@ list: rendered frames (an array of images) if some node made them, else an Anima
 else a MotionDB, else a HairModel at rest. Types that other node packs add later
 (sketches, matches, render frames) are looked for by their attributes, so a viewer
 whose data is absent shows a short note instead of failing. The selected node wins
-when it has something to show; otherwise the most downstream node does.
+when it has something to show; otherwise the most downstream node does. The key-frame
+view works in the key camera's pixels (the image, y down), with the rendered key frame
+under the strokes once a renderer has run, and lock ids placed so none covers another.
 """
 
 from __future__ import annotations
 
 import numpy as np
 import pyqtgraph as pg
-from PySide6.QtCore import QRectF, Qt, QTimer, Signal
-from PySide6.QtGui import QColor, QPainter
+from PySide6.QtCore import QPointF, QRectF, Qt, QTimer, Signal
+from PySide6.QtGui import QColor, QFont, QPainter
 from PySide6.QtWidgets import (
     QComboBox,
     QDoubleSpinBox,
@@ -264,6 +266,12 @@ class ImageView(QWidget):
     def __init__(self, parent=None):
         super().__init__(parent)
         self.image = None
+        self.placeholder = ""
+
+    def set_placeholder(self, text: str):
+        """No image (a frame still being rendered): ``text`` in its place."""
+        self.image, self.placeholder = None, text
+        self.update()
 
     def set_frame(self, arr: np.ndarray):
         from PySide6.QtGui import QImage
@@ -272,12 +280,16 @@ class ImageView(QWidget):
         h, w, c = arr.shape
         fmt = QImage.Format_RGBA8888 if c == 4 else QImage.Format_RGB888
         self.image = QImage(arr.data, w, h, w * c, fmt).copy()
+        self.placeholder = ""
         self.update()
 
     def paintEvent(self, e):
         p = QPainter(self)
         p.fillRect(self.rect(), QColor(30, 31, 34))
         if self.image is None:
+            if self.placeholder:
+                p.setPen(QColor(150, 152, 158))
+                p.drawText(self.rect(), Qt.AlignCenter, self.placeholder)
             return
         s = min(self.width() / self.image.width(), self.height() / self.image.height())
         w, h = self.image.width() * s, self.image.height() * s
@@ -360,10 +372,24 @@ class FrameViewer(QWidget):
         self.slider.blockSignals(False)
         self.show_frame(self.slider.value())
 
+    def has_frame(self, t: int) -> bool:
+        """Whether frame ``t`` has a rendered image here (an evaluation of the viewed
+        frame first leaves the others for the background pass: frame_image -1)."""
+        if self.frames is None:
+            return True  # the animation itself is shown: every frame is there
+        if self.frame_index is None:
+            return 0 <= t < len(self.frames)
+        return 0 <= t < len(self.frame_index) and int(self.frame_index[t]) >= 0
+
     def show_frame(self, t: int):
+        pending = False
         if self.frames is not None:
             idx = self.frame_index[t] if self.frame_index is not None else t
-            self.image.set_frame(self.frames[int(idx)])
+            pending = int(idx) < 0
+            if pending:
+                self.image.set_placeholder(f"frame {t + 1}: rendering…")
+            else:
+                self.image.set_frame(self.frames[int(idx)])
             n = len(self.frame_index) if self.frame_index is not None else len(self.frames)
         elif self.motion is not None:
             m = self.motion
@@ -383,7 +409,7 @@ class FrameViewer(QWidget):
             n = m.n_frames
         else:
             n = 0
-        self.label.setText(f"{t + 1 if n else 0} / {n}  @ {FPS:.0f} fps")
+        self.label.setText(f"{t + 1 if n else 0} / {n}  @ {FPS:.0f} fps" + ("  (rendering)" if pending else ""))
         self.frame_changed.emit(t)
 
     def _toggle_play(self, on: bool):
@@ -584,9 +610,78 @@ class MatchViewer(QWidget):
             self.plot.addItem(pg.InfiniteLine(pos=float(th), angle=0, pen=pg.mkPen("#eb5046", style=Qt.DashLine)))
 
 
+def _is_frames(v) -> bool:
+    """Rendered frames that can give the image a shot frame shows (``frame(t)``)."""
+    return callable(getattr(v, "frame", None)) and frames_array(v) is not None and hasattr(v, "frame_image")
+
+
+def _is_deformed(v) -> bool:
+    pts, off = getattr(v, "points", None), getattr(v, "key_offset", None)
+    return isinstance(pts, np.ndarray) and pts.ndim == 5 and isinstance(off, np.ndarray)
+
+
+def image_rect(cam_size: tuple[int, int], image_shape) -> tuple[float, float, float, float]:
+    """Where an (H, W, ...) rendered image lies in the key camera's pixels (x, y, w, h).
+    The renderer frames its own size with the camera's vertical field of view, so its
+    height spans the camera's and its width is centred (the same rectangle when the
+    aspects agree, as a smaller test render's do)."""
+    w, h = cam_size
+    ih, iw = image_shape[:2]
+    scale = h / ih
+    return (w - iw * scale) / 2.0, 0.0, iw * scale, float(h)
+
+
+def place_labels(anchors, sizes, gap: float = 4.0, rings: int = 6) -> list[tuple[float, float]]:
+    """Top-left corners (screen pixels) for labels of ``sizes`` (w, h) next to their
+    ``anchors`` (x, y), none overlapping another: each label tries spots around its
+    anchor, first on the side facing away from the anchors' centre (so labels fan out
+    from a bunch of strokes), ring after ring further out, and takes the first that is
+    free; labels are placed in the order given."""
+    if not len(anchors):
+        return []
+    cx = sum(a[0] for a in anchors) / len(anchors)
+    cy = sum(a[1] for a in anchors) / len(anchors)
+    placed: list[tuple[float, float, float, float]] = []
+    out = []
+    for (ax, ay), (w, h) in zip(anchors, sizes):
+        away = (ax - cx, ay - cy)
+        choice = None
+        for ring in range(rings):
+            r = gap + ring * (h + gap)
+            spots = [
+                (ax - w / 2, ay + r),  # below
+                (ax + r, ay - h / 2),  # right
+                (ax - r - w, ay - h / 2),  # left
+                (ax - w / 2, ay - r - h),  # above
+                (ax + r, ay + r),
+                (ax - r - w, ay + r),
+                (ax + r, ay - r - h),
+                (ax - r - w, ay - r - h),
+            ]
+            # stable sort: "below" wins ties (a lone label, or one at the centre)
+            spots.sort(key=lambda p: -((p[0] + w / 2 - ax) * away[0] + (p[1] + h / 2 - ay) * away[1]))
+            for x, y in spots:
+                if all(x + w <= px or px + pw <= x or y + h <= py or py + ph <= y for px, py, pw, ph in placed):
+                    choice = (x, y)
+                    break
+            if choice is not None:
+                break
+        if choice is None:  # crowded out everywhere: below, over the others
+            choice = (ax - w / 2, ay + gap)
+        placed.append((choice[0], choice[1], w, h))
+        out.append(choice)
+    return out
+
+
 class KeyFrameViewer(QWidget):
-    """A key frame's sketch (the drawn polylines, in pixels) over the projected matched
-    strands (the chosen unit and frame of each lock, through the key camera)."""
+    """A key frame at image scale: the rendered frame (once a renderer has run) under the
+    animator's strokes, the matched database strands and the deformed key pose, all in
+    the key camera's pixels (x 0..width, y 0..height, y down, square pixels). Lock ids
+    label the stroke tips, moved apart so none covers another."""
+
+    SKETCH = "#ffa528"
+    DEFORMED = "#5ac8f0"
+    MATCHED = "#b0b8c4"
 
     def __init__(self, parent=None):
         super().__init__(parent)
@@ -597,18 +692,37 @@ class KeyFrameViewer(QWidget):
         self.key = QComboBox()
         self.key.currentIndexChanged.connect(self.redraw)
         row.addWidget(self.key, 1)
+        self.info = QLabel("")
+        self.info.setObjectName("dim")
+        row.addWidget(self.info)
         lay.addLayout(row)
         self.note = QLabel("No sketch evaluated yet.")
         self.note.setObjectName("dim")
         lay.addWidget(self.note)
         self.plot = pg.PlotWidget()
-        self.plot.setAspectLocked(True)
-        self.plot.invertY(True)
-        self.plot.showGrid(x=True, y=True, alpha=0.15)
+        self.plot.hideAxis("left")  # the image is the frame of reference: axes only take room
+        self.plot.hideAxis("bottom")
+        self.plot.setMenuEnabled(False)
+        self.view = self.plot.getViewBox()
+        self.view.setAspectLocked(True, ratio=1.0)
+        self.view.invertY(True)
+        self.view.setDefaultPadding(0.0)
         lay.addWidget(self.plot, 1)
+        self.legend = self.plot.addLegend(offset=(6, 6), labelTextSize="9pt")
+        self.image_item: pg.ImageItem | None = None
+        self.labels: list[tuple[pg.TextItem, tuple[float, float]]] = []  # (label, anchor in image pixels)
+        self.leaders = None
         self.sketches = []
         self.projection = None
         self.match = None
+        self.deformed = None
+        self.frames_source, self.frames = None, None
+        # Labels keep their screen size: a zoom or a resize moves them apart again, once
+        # the view has settled (one timer for a burst of range changes).
+        self._relabel = QTimer(self, singleShot=True, interval=0)
+        self._relabel.timeout.connect(self.place_labels)
+        self.view.sigResized.connect(lambda *_: self._relabel.start())
+        self.view.sigRangeChanged.connect(lambda *_: self._relabel.start())
 
     def set_data(self, outputs, order, selected):
         _, v = pick(outputs, order, selected, lambda v: isinstance(getattr(v, "sketches", None), tuple))
@@ -617,57 +731,163 @@ class KeyFrameViewer(QWidget):
             outputs, order, selected, lambda v: isinstance(getattr(v, "uv", None), np.ndarray) and v.uv.ndim == 6
         )
         _, self.match = pick(outputs, order, selected, _is_match)
+        _, self.deformed = pick(outputs, order, selected, _is_deformed)
+        self.frames_source, self.frames = pick(outputs, order, selected, _is_frames)
         cur = self.key.currentIndex()
         self.key.blockSignals(True)
         self.key.clear()
         for i, sk in enumerate(self.sketches):
-            self.key.addItem(f"frame {getattr(sk, 'frame', i)}")
+            self.key.addItem(f"frame {getattr(sk, 'frame', i)}  ({len(getattr(sk, 'lock_ids', ()))} locks drawn)")
         self.key.setCurrentIndex(min(max(cur, 0), len(self.sketches) - 1))
         self.key.blockSignals(False)
         self.redraw()
 
+    def image_size(self, sk) -> tuple[int, int] | None:
+        cam = getattr(sk, "camera", None)
+        try:
+            return int(cam.width), int(cam.height)
+        except (AttributeError, TypeError, ValueError):
+            return None
+
+    def key_image(self, sk):
+        """The rendered image of ``sk``'s key frame, (H, W, 3) uint8, or None."""
+        fr = self.frames
+        t = int(getattr(sk, "frame", -1))
+        if fr is None or not 0 <= t < len(fr.frame_image):
+            return None
+        try:
+            img = np.asarray(fr.frame(t))
+        except (ValueError, IndexError):  # an evaluation that rendered other frames only
+            return None
+        return img if img.ndim == 3 and img.shape[-1] in (3, 4) else None
+
     def redraw(self):
         self.plot.clear()
+        self.legend.clear()
+        self.labels, self.leaders, self.image_item = [], None, None
         m = self.key.currentIndex()
         if not self.sketches or m < 0:
             self.note.show()
+            self.info.setText("")
             return
         self.note.hide()
         sk = self.sketches[m]
+        size = self.image_size(sk)
         cam = getattr(sk, "camera", None)
-        if cam is not None:
-            w, h = int(cam.width), int(cam.height)
-            self.plot.plot([0, w, w, 0, 0], [0, 0, h, h, 0], pen=pg.mkPen("#555a60", width=1))
-        pr, mt = self.projection, self.match
-        seen = []  # every point drawn: the view frames them, not the whole image
-        if pr is not None and mt is not None and m < pr.uv.shape[0] and m < mt.sequence.shape[0]:
-            for k in range(pr.uv.shape[3]):
-                s_, f_ = int(mt.sequence[m, k]), int(mt.frame[m, k])
-                if 0 <= s_ < pr.uv.shape[1] and 0 <= f_ < pr.uv.shape[2]:
-                    line = np.asarray(pr.uv[m, s_, f_, k], float)
-                    drawn = bool(mt.sketched[m, k]) if hasattr(mt, "sketched") else True
-                    pen = pg.mkPen("#5a9ad8" if drawn else "#3d5068", width=2.2 if drawn else 1.2)
-                    self.plot.plot(line[:, 0], line[:, 1], pen=pen)
-                    seen.append(line)
+        img = self.key_image(sk)
+        if size is not None:
+            w, h = size
+            frame = pg.PlotDataItem([0, w, w, 0, 0], [0, 0, h, h, 0], pen=pg.mkPen("#6b7078", width=1))
+            self.plot.addItem(frame)
+            if img is not None:
+                self.image_item = pg.ImageItem(img, axisOrder="row-major")
+                self.image_item.setRect(QRectF(*image_rect(size, img.shape)))
+                self.image_item.setOpacity(0.6)  # the overlay, not the picture, is what is read here
+                self.image_item.setZValue(-10)
+                self.plot.addItem(self.image_item)
+        self.info.setText(
+            (f"{size[0]} × {size[1]} px" if size else "")
+            + (f" · over {self.frames_source}'s frame {int(sk.frame)}" if img is not None else " · not rendered yet")
+        )
+        lock_ids = tuple(getattr(sk, "lock_ids", ()))
+        self._draw_matched(m, sk, lock_ids)
+        self._draw_deformed(m, sk, cam, lock_ids)
+        anchors = []
         for j, raw in enumerate(getattr(sk, "raw", ()) or ()):
             pts = np.asarray(raw, float)
-            if pts.ndim == 2 and len(pts):
-                self.plot.plot(
-                    pts[:, 0],
-                    pts[:, 1],
-                    pen=pg.mkPen("#ffa528", width=2),
-                    symbol="o",
-                    symbolSize=4,
-                    symbolBrush="#ffa528",
-                )
-                seen.append(pts)
-                lid = sk.lock_ids[j] if j < len(sk.lock_ids) else ""
-                # labelled at the tip: roots crowd together along the hairline, tips spread out
-                t = pg.TextItem(str(lid), color="#ffa528", anchor=(0.5, 0))
-                t.setPos(pts[-1, 0], pts[-1, 1])
-                self.plot.addItem(t)
-        if seen:
-            allp = np.concatenate([np.asarray(p, float).reshape(-1, 2) for p in seen])
-            lo, hi = allp.min(axis=0), allp.max(axis=0)
-            pad = 0.15 * max(float((hi - lo).max()), 1.0)
-            self.plot.setRange(xRange=(lo[0] - pad, hi[0] + pad), yRange=(lo[1] - pad, hi[1] + pad), padding=0)
+            if pts.ndim != 2 or not len(pts):
+                continue
+            self.plot.plot(
+                pts[:, 0],
+                pts[:, 1],
+                pen=pg.mkPen(self.SKETCH, width=2.0),
+                symbol="o",
+                symbolSize=5,
+                symbolPen=None,
+                symbolBrush=self.SKETCH,
+                name="sketch" if j == 0 else None,
+            )
+            # labelled at the tip: roots crowd together along the hairline, tips spread out
+            anchors.append((str(lock_ids[j]) if j < len(lock_ids) else "", (float(pts[-1, 0]), float(pts[-1, 1]))))
+        font = QFont()
+        font.setPointSizeF(9.5)
+        font.setBold(True)
+        for text, anchor in anchors:
+            t = pg.TextItem(text, color=self.SKETCH, anchor=(0, 0), fill=pg.mkBrush(24, 25, 28, 190))
+            t.setFont(font)
+            t.setZValue(20)
+            self.plot.addItem(t)
+            self.labels.append((t, anchor))
+        self.leaders = pg.PlotDataItem([], [], connect="pairs", pen=pg.mkPen(self.SKETCH, width=1))
+        self.plot.addItem(self.leaders)
+        if size is not None:
+            self.view.setRange(xRange=(0, size[0]), yRange=(0, size[1]), padding=0.0)
+        else:
+            self.view.autoRange(padding=0.05)
+        self._relabel.start()
+
+    def _draw_matched(self, m, sk, lock_ids):
+        """The database strand each sketched lock matched, as match.project saw it."""
+        pr, mt = self.projection, self.match
+        if pr is None or mt is None or m >= pr.uv.shape[0] or m >= mt.sequence.shape[0]:
+            return
+        ids = list(getattr(pr, "lock_ids", ()) or ())
+        first = True
+        for k in range(pr.uv.shape[3]):
+            if ids and ids[k] not in lock_ids:
+                continue
+            s_, f_ = int(mt.sequence[m, k]), int(mt.frame[m, k])
+            if 0 <= s_ < pr.uv.shape[1] and 0 <= f_ < pr.uv.shape[2]:
+                line = np.asarray(pr.uv[m, s_, f_, k], float)
+                pen = pg.mkPen(self.MATCHED, width=1.4, style=Qt.DashLine)
+                self.plot.plot(line[:, 0], line[:, 1], pen=pen, name="matched unit" if first else None)
+                first = False
+
+    def _draw_deformed(self, m, sk, cam, lock_ids):
+        """The deformed key pose of each sketched lock (the unit frame shown at the key),
+        projected through the key camera."""
+        d = self.deformed
+        if d is None or cam is None or m >= d.points.shape[0]:
+            return
+        ids = list(getattr(d, "lock_ids", ()) or ())
+        first = True
+        for k in range(d.points.shape[2]):
+            if ids and ids[k] not in lock_ids:
+                continue
+            f = int(np.clip(d.key_offset[m, k], 0, d.points.shape[1] - 1))
+            uv, _depth = cam.project(np.asarray(d.points[m, f, k], float), min_depth=1e-4)
+            # wider than the stroke drawn over it: the pose lands on the sketch, and shows
+            # as a rim around it where it does and beside it where it does not
+            pen = pg.mkPen(self.DEFORMED, width=5.0)
+            self.plot.plot(uv[:, 0], uv[:, 1], pen=pen, name="deformed key pose" if first else None)
+            first = False
+
+    def place_labels(self):
+        """Put the lock ids beside their stroke tips without overlaps, in screen pixels
+        (labels keep their size when the view zooms, so their room is measured there)."""
+        if not self.labels:
+            return
+        vb = self.view
+        anchors_px, sizes = [], []
+        for t, (x, y) in self.labels:
+            p = vb.mapViewToDevice(QPointF(x, y))
+            if p is None:
+                return
+            anchors_px.append((p.x(), p.y()))
+            r = t.boundingRect()
+            sizes.append((r.width(), r.height()))
+        # the highest tips first: they sit nearest the hair, where the room is scarcest
+        order = sorted(range(len(anchors_px)), key=lambda i: (anchors_px[i][1], anchors_px[i][0]))
+        spots = place_labels([anchors_px[i] for i in order], [sizes[i] for i in order])
+        xs, ys = [], []
+        for i, (sx, sy) in zip(order, spots):
+            t, (ax, ay) = self.labels[i]
+            q = vb.mapDeviceToView(QPointF(sx, sy))
+            t.setPos(q.x(), q.y())
+            w, h = sizes[i]
+            near = QPointF(min(max(anchors_px[i][0], sx), sx + w), min(max(anchors_px[i][1], sy), sy + h))
+            if (near.x() - anchors_px[i][0]) ** 2 + (near.y() - anchors_px[i][1]) ** 2 > 64:
+                nq = vb.mapDeviceToView(near)  # a label pushed away keeps a thread to its tip
+                xs += [ax, nq.x()]
+                ys += [ay, nq.y()]
+        self.leaders.setData(xs, ys)

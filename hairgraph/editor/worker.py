@@ -8,6 +8,11 @@ come back as a Qt signal (queued to the UI thread) tagged with the job's generat
 events of a superseded job are ignored. Cancellation sets both the Evaluator's event
 and a flag checked at every node start and progress report, which closes the window
 where ``Evaluator.evaluate`` clears its own event at the start of a job.
+
+A job may name the frames to show first (the frame in the viewer): it is then
+evaluated for those frames only (``job_partial``), and then for the whole shot, which
+reuses the frames already made (frame-aware nodes keep their pieces in the shared
+memory cache). A newer job arriving in between drops the rest of the older one.
 """
 
 from __future__ import annotations
@@ -28,6 +33,7 @@ PROGRESS_INTERVAL = 0.05  # seconds between progress signals of one node (the UI
 class EvalThread(QThread):
     node_event = Signal(int, str, str, object)  # generation, event, node id, info
     job_done = Signal(int, object, str)  # generation, EvalResult or None, "ok" | "cancelled" | error text
+    job_partial = Signal(int, object)  # generation, EvalResult of the frames shown first
 
     def __init__(self, parent=None, disk=None):
         super().__init__(parent)
@@ -42,8 +48,10 @@ class EvalThread(QThread):
         self._last_progress: dict[str, float] = {}
 
     # called from the UI thread ------------------------------------------------------
-    def submit(self, graph, targets, generation: int, out_dir=None) -> None:
-        self._jobs.put((graph, list(targets), generation, out_dir))
+    def submit(self, graph, targets, generation: int, out_dir=None, first_frames=None) -> None:
+        """Queue a job; ``first_frames`` (shot frames, or None) are evaluated, and
+        reported with ``job_partial``, before the whole shot."""
+        self._jobs.put((graph, list(targets), generation, out_dir, first_frames))
 
     def cancel(self) -> None:
         with self._lock:
@@ -72,7 +80,7 @@ class EvalThread(QThread):
                     break
             if job is None or self._stop:
                 break
-            graph, targets, gen, out_dir = job
+            graph, targets, gen, out_dir, first_frames = job
             with self._lock:
                 self._cancel.clear()
                 ev = Evaluator(graph, memory=self.memory, disk=self.disk, out_dir=out_dir)
@@ -80,8 +88,12 @@ class EvalThread(QThread):
                 self._current = gen
             ev.subscribe(lambda event, info, gen=gen: self._relay(gen, event, info))
             try:
-                result = ev.evaluate(targets)
-                status = "ok"
+                result, status = None, "cancelled"
+                if first_frames is not None:
+                    self.job_partial.emit(gen, ev.evaluate(targets, frames=first_frames))
+                if self._jobs.empty():  # else superseded: the newer job runs next
+                    result = ev.evaluate(targets)
+                    status = "ok"
             except Cancelled:
                 result, status = None, "cancelled"
             except Exception as e:  # a bad target list or an engine bug: report, keep running

@@ -5,7 +5,8 @@ closed triangle mesh per lock per frame, all sharing one topology, so a whole sh
 a few dense arrays rather than thousands of trimesh objects. ``Frames`` is what
 ``render.toon`` draws: each distinct drawing once, plus the mapping from shot frame to
 drawing, so a shot "on twos" holds half the images and the exporters still write
-every frame.
+every frame. Both may hold part of a shot, when an evaluation asked for some frames
+only: the meshes of the frames drawn, the drawings those frames show.
 """
 
 from __future__ import annotations
@@ -26,6 +27,8 @@ class ThicknessMeshes:
     faces: (F, 3) int32, F = 2 * M * R, the same for every lock and frame,
         counter-clockwise seen from outside (a closed, consistently wound mesh)
     lock_ids: K lock ids; groups: K group names (the Animation's)
+    frame_numbers: None when row t is shot frame t (the whole shot); else (T,) int32,
+        the shot frame each row is, ascending (a frame request: the frames drawn)
     """
 
     vertices: np.ndarray
@@ -33,10 +36,27 @@ class ThicknessMeshes:
     faces: np.ndarray
     lock_ids: tuple
     groups: tuple
+    frame_numbers: np.ndarray | None = None
 
     @property
     def n_frames(self) -> int:
+        """The rows held (the shot's frames, or the frames asked for)."""
         return int(self.vertices.shape[0])
+
+    def rows(self, frames) -> np.ndarray:
+        """(N,) int64 rows of the shot frames ``frames`` ((N,) int); ValueError naming
+        the first frame these meshes do not hold."""
+        f = np.asarray(frames, dtype=np.int64)
+        if self.frame_numbers is None:
+            bad = f[(f < 0) | (f >= self.n_frames)]
+            rows = f
+        else:
+            fn = np.asarray(self.frame_numbers, dtype=np.int64)
+            rows = np.clip(np.searchsorted(fn, f), 0, max(len(fn) - 1, 0))
+            bad = f[(fn[rows] != f)] if len(fn) else f
+        if bad.size:
+            raise ValueError(f"meshes: frame {int(bad[0])} was not built (this evaluation asked for other frames)")
+        return rows
 
     @property
     def n_locks(self) -> int:
@@ -54,7 +74,8 @@ class Frames:
     """A rendered shot: each distinct drawing once, and which drawing each frame shows.
 
     images: (D, H, W, 3) uint8, sRGB, row 0 at the top, the distinct drawings in order
-    frame_image: (T,) int32, index into ``images`` of the image frame t shows
+    frame_image: (T,) int32, index into ``images`` of the image frame t shows; -1 for a
+        frame not rendered (an evaluation that asked for other frames)
     fps: frames per second of the shot
     """
 
@@ -71,6 +92,13 @@ class Frames:
         """(width, height) in pixels."""
         return int(self.images.shape[2]), int(self.images.shape[1])
 
+    def rendered(self) -> np.ndarray:
+        """(N,) int64, the shot frames that have an image, ascending."""
+        return np.flatnonzero(np.asarray(self.frame_image) >= 0)
+
     def frame(self, t: int) -> np.ndarray:
-        """(H, W, 3) uint8, the image frame ``t`` shows."""
-        return self.images[int(self.frame_image[t])]
+        """(H, W, 3) uint8, the image frame ``t`` shows; ValueError for a frame not rendered."""
+        i = int(self.frame_image[t])
+        if i < 0:
+            raise ValueError(f"frame {int(t)} was not rendered (this evaluation asked for other frames)")
+        return self.images[i]

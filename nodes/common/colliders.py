@@ -42,6 +42,27 @@ def no_colliders() -> Colliders:
     return Colliders(np.zeros((0, 0, 0), np.float32), np.zeros(3), 1.0, np.zeros((0, 7)), ())
 
 
+def closed_parts(vertices: np.ndarray, faces: np.ndarray) -> list[np.ndarray]:
+    """The mesh's faces by connected part when every part is closed (each edge shared
+    by exactly two of its faces), else all the faces as one part.
+
+    vertices: (V, 3) float64; faces: (T, 3) int64; returns a list of (T_i, 3) int64
+    """
+    import trimesh
+
+    mesh = trimesh.Trimesh(vertices, faces, process=False)
+    labels = trimesh.graph.connected_component_labels(mesh.face_adjacency, node_count=len(faces))
+    if labels.max(initial=0) == 0:
+        return [faces]
+    parts = [faces[labels == k] for k in range(int(labels.max()) + 1)]
+    for pf in parts:
+        edges = np.sort(np.concatenate([pf[:, [0, 1]], pf[:, [1, 2]], pf[:, [2, 0]]]), axis=1)
+        _, counts = np.unique(edges, axis=0, return_counts=True)
+        if not np.all(counts == 2):
+            return [faces]
+    return parts
+
+
 def head_sdf(vertices: np.ndarray, faces: np.ndarray, *, cell: float = DEFAULT_CELL, pad: float = DEFAULT_PAD):
     """The head mesh's signed distance on a grid.
 
@@ -59,8 +80,21 @@ def head_sdf(vertices: np.ndarray, faces: np.ndarray, *, cell: float = DEFAULT_C
         n = np.maximum(np.ceil((hi - lo) / cell).astype(np.int64) + 1, 2)
     from scipy.ndimage import map_coordinates
 
+    parts = closed_parts(v, f)
+
     def exact(points):
-        return igl.signed_distance(points, v, f, sign_type=igl.SIGNED_DISTANCE_TYPE_FAST_WINDING_NUMBER)[0]
+        # A union of closed parts (the built-in heads' neck, a user's separate ears): the
+        # least of the parts' own signed distances, exact outside the solid, where the
+        # hair is; one winding number over all the faces would instead measure inside
+        # points to the surfaces hidden where the parts overlap. Open pieces keep the
+        # whole mesh's winding number, which gives an open mesh an inside.
+        return np.min(
+            [
+                igl.signed_distance(points, v, pf, sign_type=igl.SIGNED_DISTANCE_TYPE_FAST_WINDING_NUMBER)[0]
+                for pf in parts
+            ],
+            axis=0,
+        )
 
     shape = tuple(int(x) for x in n)
     idx = np.stack(np.meshgrid(*[np.arange(k) for k in shape], indexing="ij"), axis=-1).reshape(-1, 3)

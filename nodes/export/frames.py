@@ -6,7 +6,7 @@ import io
 
 import numpy as np
 
-from hairgraph import In, Out, Param, node
+from hairgraph import In, NodeInputError, Out, Param, node
 from hairgraph.types.render import Frames
 
 from ._atomic import numbered, write_bytes
@@ -21,12 +21,13 @@ def png_bytes(image: np.ndarray, compress_level: int = 3) -> bytes:
     return buf.getvalue()
 
 
-@node("export.frames", version=1, category="Export", side_effect=True)
+@node("export.frames", version=1, category="Export", side_effect=True, frame_aware=True)
 class ExportFrames:
     """Write every frame of the shot as a PNG file (held drawings are encoded once).
 
     File names come from ``pattern`` with the frame number, counting from
     ``first_number``; each file is written to a temporary name and renamed into place.
+    An evaluation of some frames only (``run --frames``) writes just those files.
     """
 
     frames = In(Frames, doc="the rendered shot")
@@ -35,13 +36,18 @@ class ExportFrames:
     files = Out(list, doc="the files written, relative to --out")
 
     def compute(self, frames: Frames, *, pattern: str, first_number: int, ctx) -> dict:
-        names = [numbered(pattern, first_number + t) for t in range(frames.n_frames)]
+        wanted = ctx.shot_frames(frames.n_frames)
+        names = []
         encoded: dict[int, bytes] = {}
-        for t, name in enumerate(names):
-            ctx.progress(t / max(len(names), 1), name)
+        for j, t in enumerate(wanted.tolist()):
+            name = numbered(pattern, first_number + t)
+            ctx.progress(j / max(len(wanted), 1), name)
             i = int(frames.frame_image[t])
+            if i < 0:
+                raise NodeInputError(f"frames: frame {t} was not rendered")
             if i not in encoded:
                 encoded = {i: png_bytes(frames.images[i])}  # held frames repeat the last image
             write_bytes(ctx.output_path(name), encoded[i])
+            names.append(name)
         ctx.progress(1.0)
         return {"files": names}

@@ -98,12 +98,13 @@ def svg_document(
     return "\n".join(lines).encode("utf-8")
 
 
-@node("export.svg", version=1, category="Export", side_effect=True)
+@node("export.svg", version=1, category="Export", side_effect=True, frame_aware=True)
 class ExportSvg:
     """Write each frame's cel line art of the locks as an SVG file (one path per lock).
 
     The camera is the Animation's per-frame camera over a ``width`` x ``height`` page
     (vertical field of view kept, as render.toon does); a held frame repeats its drawing.
+    An evaluation of some frames only (``run --frames``) writes just those files.
     """
 
     animation = In(Animation, doc="the shot")
@@ -138,10 +139,11 @@ class ExportSvg:
         if cams.n_frames != t_n:
             raise NodeInputError(f"the camera track has {cams.n_frames} frames, the animation {t_n}")
         b = np.asarray(animation.boundary, dtype=np.float64)
-        names = [numbered(pattern, first_number + t) for t in range(t_n)]
+        wanted = ctx.shot_frames(t_n).tolist()
+        names = [numbered(pattern, first_number + t) for t in wanted]
         doc, last = b"", None
-        for t, name in enumerate(names):
-            ctx.progress(t / max(t_n, 1), name)
+        for j, (t, name) in enumerate(zip(wanted, names)):
+            ctx.progress(j / max(len(wanted), 1), name)
             d = int(animation.drawing[t])
             if d != last:
                 camera = cams.camera(d, width, height)

@@ -34,10 +34,12 @@ def curve_samples(animation: Animation):
     return pts.astype(np.float32), (2.0 * half_width).astype(np.float32), depth.astype(np.float32)
 
 
-def write_stage(path, animation: Animation, head: HeadMesh | None, first_frame: int, color) -> None:
+def write_stage(path, animation: Animation, head: HeadMesh | None, first_frame: int, color, shot_frames=None) -> None:
+    """The stage of the shot frames ``shot_frames`` ((N,) int, ascending; None: all)."""
     from pxr import Gf, Sdf, Usd, UsdGeom, Vt
 
     t_n, k_n = animation.n_frames, len(animation.lock_ids)
+    times = list(range(t_n)) if shot_frames is None else [int(t) for t in shot_frames]
     pts, widths, normals = curve_samples(animation)
     n_cv = pts.shape[2]
     stage = Usd.Stage.CreateNew(str(path))
@@ -45,8 +47,8 @@ def write_stage(path, animation: Animation, head: HeadMesh | None, first_frame: 
         fps = float(animation.fps) or 24.0
         stage.SetTimeCodesPerSecond(fps)
         stage.SetFramesPerSecond(fps)
-        stage.SetStartTimeCode(first_frame)
-        stage.SetEndTimeCode(first_frame + max(t_n - 1, 0))
+        stage.SetStartTimeCode(first_frame + times[0])
+        stage.SetEndTimeCode(first_frame + times[-1])
         UsdGeom.SetStageUpAxis(stage, UsdGeom.Tokens.y)
         UsdGeom.SetStageMetersPerUnit(stage, 1.0)
         root = UsdGeom.Xform.Define(stage, "/Root")
@@ -66,7 +68,7 @@ def write_stage(path, animation: Animation, head: HeadMesh | None, first_frame: 
         curves.CreateDisplayColorPrimvar(UsdGeom.Tokens.constant).Set(Vt.Vec3fArray([Gf.Vec3f(*map(float, color))]))
         p_attr, w_attr, n_attr = curves.CreatePointsAttr(), curves.CreateWidthsAttr(), curves.CreateNormalsAttr()
         ext_attr = curves.CreateExtentAttr()
-        for t in range(t_n):
+        for t in times:
             d = int(animation.drawing[t])
             tc = Usd.TimeCode(first_frame + t)
             p = pts[d].reshape(-1, 3)
@@ -80,7 +82,7 @@ def write_stage(path, animation: Animation, head: HeadMesh | None, first_frame: 
         if head is not None:
             xf = UsdGeom.Xform.Define(stage, "/Root/HeadXform")
             op = xf.AddTransformOp()
-            for t in range(t_n):
+            for t in times:
                 pose = np.asarray(animation.head_pose[int(animation.drawing[t])], dtype=np.float64)
                 op.Set(Gf.Matrix4d(pose.T.tolist()), Usd.TimeCode(first_frame + t))  # USD: row vectors
             mesh = UsdGeom.Mesh.Define(stage, "/Root/HeadXform/Head")
@@ -97,13 +99,14 @@ def write_stage(path, animation: Animation, head: HeadMesh | None, first_frame: 
         del stage
 
 
-@node("export.usd", version=1, category="Export", side_effect=True)
+@node("export.usd", version=1, category="Export", side_effect=True, frame_aware=True)
 class ExportUsd:
     """Write the animated locks (and the head) as a USD file of time-sampled BasisCurves.
 
     Catmull-Rom curves through each lock's centre line with widths and ribbon normals
     per frame, loadable in Blender, Houdini and Maya; ``.usda`` writes text, ``.usd``
     and ``.usdc`` the binary crate format. Written to a temporary name, then renamed.
+    An evaluation of some frames only (``run --frames``) writes time samples of just those.
     """
 
     animation = In(Animation, doc="the shot")
@@ -118,8 +121,9 @@ class ExportUsd:
             raise NodeInputError(f"path {path!r}: expected a name ending in {', '.join(USD_SUFFIXES)}")
         if animation.n_frames == 0:
             raise NodeInputError("animation: the shot has no frames")
+        wanted = ctx.shot_frames(animation.n_frames)
         ctx.progress(0.0, path)
         with atomic_path(ctx.output_path(path)) as tmp:
-            write_stage(tmp, animation, head, int(first_frame), color)
+            write_stage(tmp, animation, head, int(first_frame), color, None if ctx.frames is None else wanted)
         ctx.progress(1.0)
         return {"files": [path]}

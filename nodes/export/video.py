@@ -10,8 +10,9 @@ from hairgraph.types.render import Frames
 from ._atomic import atomic_path
 
 
-def encode_mp4(path, frames: Frames, fps: float, quality: float) -> None:
-    """Encode every frame (H.264, yuv420p, for any player) to ``path``."""
+def encode_mp4(path, frames: Frames, fps: float, quality: float, shot_frames=None) -> None:
+    """Encode the frames ``shot_frames`` ((N,) int, ascending; None: every frame) as
+    H.264, yuv420p, for any player, to ``path``."""
     import imageio.v2 as iio2
 
     w, h = frames.size
@@ -29,21 +30,23 @@ def encode_mp4(path, frames: Frames, fps: float, quality: float) -> None:
         output_params=["-preset", "veryfast"],
     )
     try:
-        for t in range(frames.n_frames):
-            img = frames.frame(t)
+        for t in range(frames.n_frames) if shot_frames is None else shot_frames:
+            img = frames.frame(int(t))
             writer.append_data(np.pad(img, pad, mode="edge") if any(p[1] for p in pad[:2]) else img)
     finally:
         writer.close()
 
 
-def gif_images(frames: Frames, width: int) -> list:
-    """The distinct drawings as palette images sharing one palette (no flicker from
-    per-frame palettes), scaled to ``width`` pixels (0: full size)."""
+def gif_images(frames: Frames, width: int, used=None) -> list:
+    """The distinct drawings (those of ``used``, (D,) int indices into ``frames.images``;
+    None: all) as palette images sharing one palette (no flicker from per-frame
+    palettes), scaled to ``width`` pixels (0: full size)."""
     from PIL import Image
 
     w, h = frames.size
     size = (w, h) if not width or width >= w else (int(width), max(1, round(h * width / w)))
-    rgb = [Image.fromarray(np.ascontiguousarray(im)) for im in frames.images]
+    images = frames.images if used is None else [frames.images[int(i)] for i in used]
+    rgb = [Image.fromarray(np.ascontiguousarray(im)) for im in images]
     if size != (w, h):
         rgb = [im.resize(size, Image.Resampling.LANCZOS) for im in rgb]
     # One palette from a strip of up to 8 drawings across the shot.
@@ -55,13 +58,17 @@ def gif_images(frames: Frames, width: int) -> list:
     return [im.quantize(palette=pal, dither=Image.Dither.NONE) for im in rgb]
 
 
-def encode_gif(path, frames: Frames, fps: float, width: int) -> None:
-    """A looping GIF; a held drawing is one GIF frame shown for its whole hold.
+def encode_gif(path, frames: Frames, fps: float, width: int, shot_frames=None) -> None:
+    """A looping GIF of ``shot_frames`` ((N,) int, ascending; None: every frame); a held
+    drawing is one GIF frame shown for its whole hold.
 
     GIF delays are whole hundredths of a second: each is rounded so that the frames'
     start times stay within 5 ms of t / fps."""
-    images = gif_images(frames, width)
     idx = np.asarray(frames.frame_image)
+    if shot_frames is not None:
+        idx = idx[np.asarray(shot_frames, dtype=np.int64)]
+    used, idx = np.unique(idx, return_inverse=True)
+    images = gif_images(frames, width, used)
     starts = np.flatnonzero(np.r_[True, idx[1:] != idx[:-1]])
     ends = np.r_[starts[1:], len(idx)]
     cs = lambda t: np.round(100.0 * t / fps).astype(int)  # noqa: E731
@@ -79,12 +86,13 @@ def encode_gif(path, frames: Frames, fps: float, width: int) -> None:
     )
 
 
-@node("export.video", version=1, category="Export", side_effect=True)
+@node("export.video", version=1, category="Export", side_effect=True, frame_aware=True)
 class ExportVideo:
     """Write the shot as an MP4 (H.264) and a looping GIF, at the shot's frame rate.
 
     The GIF is scaled to ``gif_width`` and shares
     one palette over the shot; each file is written to a temporary name and renamed.
+    An evaluation of some frames only (``run --frames``) writes a clip of just those.
     """
 
     frames = In(Frames, doc="the rendered shot")
@@ -112,17 +120,22 @@ class ExportVideo:
     ) -> dict:
         if frames.n_frames == 0:
             raise NodeInputError("frames: the shot has no frames")
+        wanted = ctx.shot_frames(frames.n_frames)
+        missing = [int(t) for t in wanted if frames.frame_image[t] < 0]
+        if missing:
+            raise NodeInputError(f"frames: frame {missing[0]} was not rendered")
+        shot_frames = None if ctx.frames is None else wanted
         rate = float(fps) or float(frames.fps) or 24.0
         written = []
         if write_mp4:
             ctx.progress(0.0, mp4)
             with atomic_path(ctx.output_path(mp4)) as tmp:
-                encode_mp4(tmp, frames, rate, quality)
+                encode_mp4(tmp, frames, rate, quality, shot_frames)
             written.append(mp4)
         if write_gif:
             ctx.progress(0.6, gif)
             with atomic_path(ctx.output_path(gif)) as tmp:
-                encode_gif(tmp, frames, rate, gif_width)
+                encode_gif(tmp, frames, rate, gif_width, shot_frames)
             written.append(gif)
         ctx.progress(1.0)
         return {"files": written}

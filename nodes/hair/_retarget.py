@@ -50,15 +50,27 @@ INSIDE_LIMIT = 0.001  # m: deeper than this after the push, the lock cannot be p
 
 
 def builtin_head_vertices(note: str | None) -> tuple[np.ndarray, np.ndarray] | None:
-    """(V, 3) float64 vertices and (T, 3) int64 faces of the built-in head ``note`` names."""
-    from ..mesh.load_head import ASSETS, BUILTIN_HEADS
+    """(V, 3) float64 vertices and (T, 3) int64 faces of the built-in head ``note`` names.
+
+    The head part only: a built-in's neck is left out, so the note rule compares the
+    heads' own heights (a neck would make the built-in head look twice as tall).
+    """
+    from ..mesh.load_head import BUILTIN_HEADS, builtin_head_part
 
     if note not in BUILTIN_HEADS:
         return None
-    import trimesh
+    return builtin_head_part(note)
 
-    mesh = trimesh.load(str(ASSETS / BUILTIN_HEADS[note]), force="mesh", process=False)
-    return np.asarray(mesh.vertices, np.float64), np.asarray(mesh.faces, np.int64)
+
+def _top_part(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """(V,) bool: the vertices of the connected part holding the topmost vertex."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    n = len(vertices)
+    e = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]]])
+    _, labels = connected_components(coo_matrix((np.ones(len(e)), (e[:, 0], e[:, 1])), shape=(n, n)), directed=False)
+    return labels == labels[int(np.argmax(vertices[:, 1]))]
 
 
 def fit_similarity(roots: np.ndarray, vertices: np.ndarray, faces: np.ndarray) -> tuple[float, np.ndarray]:
@@ -126,8 +138,12 @@ def retarget(
     ref = builtin_head_vertices(note)
     if ref is not None:
         rv, rf = ref
-        scale = float(np.ptp(vertices[:, 1]) / max(np.ptp(rv[:, 1]), 1e-12))
-        centre = 0.5 * (vertices.min(axis=0) + vertices.max(axis=0))
+        # Measured on the part the hair grows on (the connected part holding the topmost
+        # vertex), as the built-in's is without its neck: a neck or shoulders modelled as
+        # parts of their own (the built-ins', or a user's) do not count.
+        hv = vertices[_top_part(vertices, faces)]
+        scale = float(np.ptp(hv[:, 1]) / max(np.ptp(rv[:, 1]), 1e-12))
+        centre = 0.5 * (hv.min(axis=0) + hv.max(axis=0))
         offset = centre - scale * 0.5 * (rv.min(axis=0) + rv.max(axis=0))
         rule = "note"
     else:

@@ -15,20 +15,26 @@ hold one without splitting vertices (the built-in meshes stay watertight and unc
 the map's one singular point is the crown, under the hair, where the one or two
 triangles around it show a smear of the texture. The texture is painted by rasterising
 every triangle in UV space and colouring each texel from the 3D point it maps to, so the
-face lands exactly where the renderer's UV interpolation puts it.
+face lands exactly where the renderer's UV interpolation puts it. The neck, a second
+closed part of each built-in mesh (``head_part`` tells the parts apart), maps into a
+square of plain skin in a corner of the texture outside the disc (``NECK_PATCH``): it
+is shaded by the renderer's bands alone.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["FACE_STYLES", "face_uv", "paint_face", "rasterize"]
+__all__ = ["FACE_STYLES", "NECK_PATCH", "builtin_uv", "face_uv", "head_part", "neck_uv", "paint_face", "rasterize"]
 
 # Piecewise-linear radius in the disc against the angle from -y (degrees): little room
 # under the jaw and on the crown, most for the band that holds the face.
 _RHO_KNOTS = (np.array([0.0, 40.0, 135.0, 180.0]), np.array([0.0, 0.12, 0.9, 1.0]))
 _AZIMUTH_WIDEN = 0.75  # psi = phi + a sin(phi): 1 + a times the angle in front, monotone for a < 1
 _DISC = 0.48  # disc radius in UV units (a margin for the texture's filtering)
+# The neck's square in UV units (u0, v0, side): the lower-left corner, at least 0.1 from
+# the disc (no face texel, nor its filtering, reaches it).
+NECK_PATCH = (0.015, 0.015, 0.07)
 
 SKIN = (255, 226, 206)
 # Feature placement per built-in head, metres in head space (the head is centred on
@@ -54,6 +60,59 @@ def face_uv(vertices: np.ndarray) -> np.ndarray:
     psi = phi + _AZIMUTH_WIDEN * np.sin(phi)
     rho = np.interp(theta, *_RHO_KNOTS) * _DISC
     return np.stack([0.5 + rho * np.sin(psi), 0.5 + rho * np.cos(psi)], axis=1)
+
+
+def head_part(faces: np.ndarray, n_vertices: int) -> np.ndarray:
+    """Which vertices belong to the head part of a built-in mesh: the connected part
+    holding vertex 0 (the head's vertices come first in the PLY, the neck's after).
+
+    faces: (T, 3) int64; returns (n_vertices,) bool
+    """
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    f = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
+    e = np.concatenate([f[:, [0, 1]], f[:, [1, 2]]])
+    graph = coo_matrix((np.ones(len(e)), (e[:, 0], e[:, 1])), shape=(n_vertices, n_vertices))
+    _, labels = connected_components(graph, directed=False)
+    return labels == labels[0]
+
+
+def neck_uv(vertices: np.ndarray) -> np.ndarray:
+    """Texture coordinates of a built-in neck's vertices, inside ``NECK_PATCH``.
+
+    u runs from the back (0) to the front (1) of each ring of equal height (so the map
+    has no seam around the tube), v from the bottom (0) to the top (1) of the part.
+    vertices: (V, 3) float64, the neck part only; returns (V, 2) float64
+    """
+    v = np.asarray(vertices, dtype=np.float64)
+    y = v[:, 1]
+    _, ring = np.unique(np.round(y, 7), return_inverse=True)
+    ring = ring.reshape(-1)
+    count = np.bincount(ring)
+    cx = np.bincount(ring, v[:, 0]) / count
+    cz = np.bincount(ring, v[:, 2]) / count
+    d = np.stack([v[:, 0] - cx[ring], v[:, 2] - cz[ring]], axis=1)
+    r = np.linalg.norm(d, axis=1)
+    front = np.where(r > 1e-12, 0.5 + 0.5 * d[:, 1] / np.maximum(r, 1e-12), 0.5)  # a pole: the middle
+    t = (y - y.min()) / max(float(np.ptp(y)), 1e-12)
+    u0, v0, side = NECK_PATCH
+    return np.stack([u0 + side * front, v0 + side * t], axis=1)
+
+
+def builtin_uv(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Texture coordinates of a built-in mesh: ``face_uv`` on the head part (from its own
+    bounding box, as if the neck were not there), ``neck_uv`` on the rest.
+
+    vertices: (V, 3) float64 head space; faces: (T, 3) int64; returns (V, 2) float64
+    """
+    v = np.asarray(vertices, dtype=np.float64)
+    head = head_part(faces, len(v))
+    uv = np.empty((len(v), 2))
+    uv[head] = face_uv(v[head])
+    if not head.all():
+        uv[~head] = neck_uv(v[~head])
+    return uv
 
 
 def rasterize(
@@ -192,15 +251,22 @@ def _face_colours(points: np.ndarray, centre: np.ndarray, half: np.ndarray, styl
 
 
 def paint_face(vertices: np.ndarray, faces: np.ndarray, style: str, size: int = 512) -> np.ndarray:
-    """Bake the face texture of a built-in head in ``face_uv``'s map.
+    """Bake the face texture of a built-in head in ``builtin_uv``'s map.
 
-    vertices: (V, 3) float64 head space; faces: (T, 3) int64; style: a FACE_STYLES key
+    vertices: (V, 3) float64 head space; faces: (T, 3) int64 (the head part, and a neck
+        part or none); style: a FACE_STYLES key
     returns: (size, size, 3) uint8 sRGB, row 0 at the top (v = 1)
     """
     from scipy import ndimage
 
     v = np.asarray(vertices, dtype=np.float64)
     f = np.asarray(faces, dtype=np.int64)
+    # The face is painted from the head part alone (as face_uv maps it, by its own
+    # bounding box); the neck's patch is filled after.
+    head = head_part(f, len(v))
+    remap = np.cumsum(head) - 1
+    f = remap[f[head[f[:, 0]]]]
+    v = v[head]
     uv = face_uv(v)
     pix = np.stack([uv[:, 0] * size, (1.0 - uv[:, 1]) * size], axis=1)
     tri = pix[f]
@@ -214,4 +280,10 @@ def paint_face(vertices: np.ndarray, faces: np.ndarray, style: str, size: int = 
     pos = pos[iy, ix]
     lo, hi = v.min(axis=0), v.max(axis=0)
     rgb = _face_colours(pos.reshape(-1, 3), 0.5 * (lo + hi), 0.5 * (hi - lo), FACE_STYLES[style])
-    return np.clip(np.round(rgb), 0, 255).astype(np.uint8).reshape(size, size, 3)
+    rgb = rgb.reshape(size, size, 3)
+    # The neck's patch, and a texel around it for the filtering: plain skin.
+    u0, v0, side = NECK_PATCH
+    c0, c1 = int(np.floor(u0 * size)) - 1, int(np.ceil((u0 + side) * size)) + 1
+    r0, r1 = int(np.floor((1.0 - v0 - side) * size)) - 1, int(np.ceil((1.0 - v0) * size)) + 1
+    rgb[max(r0, 0) : r1, max(c0, 0) : c1] = SKIN
+    return np.clip(np.round(rgb), 0, 255).astype(np.uint8)

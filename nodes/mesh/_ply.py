@@ -1,19 +1,22 @@
-"""A small PLY reader for what trimesh does not read: triangle strips (``tristrips``).
+"""A small PLY reader for what trimesh does not read right: triangle strips (``tristrips``)
+and texture coordinates without a texture.
 
 This module owns reading PLY files (binary little/big endian and ASCII) whose faces
 come as ``element tristrips`` (one or more strips of vertex indices, ``-1`` restarting
 a strip), as exported by some scanners and older tools. trimesh only understands
-``face`` lists and silently returns a point cloud for such files. Vertex positions,
-texture coordinates (``s``/``t``, ``u``/``v``, ``texture_u``/``texture_v``) and colours
-(``red``/``green``/``blue``) are read; a ``face`` element in the same file is read too
-(polygons fanned into triangles).
+``face`` lists and silently returns a point cloud for such files; and for UVs with no
+``TextureFile`` comment it makes up a grey texture (the mesh would render grey, not in
+the skin colour of a mesh without colours). Vertex positions, texture coordinates
+(``s``/``t``, ``u``/``v``, ``texture_u``/``texture_v``) and colours (``red``/``green``/
+``blue``) are read; a ``face`` element in the same file is read too (polygons fanned
+into triangles), as are several parts in one file (they are just more vertices and faces).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["PlyError", "has_tristrips", "read_ply", "strips_to_triangles"]
+__all__ = ["PlyError", "has_tristrips", "needs_own_reader", "read_ply", "strips_to_triangles"]
 
 _TYPES = {
     "char": "i1",
@@ -76,6 +79,26 @@ def has_tristrips(data: bytes) -> bool:
     """Whether the PLY header (the bytes of the whole file or its start) declares strips."""
     end = data.find(b"end_header")
     return end >= 0 and b"element tristrips" in data[:end]
+
+
+_UV_NAMES = ((b"s", b"t"), (b"u", b"v"), (b"texture_u", b"texture_v"), (b"texture_s", b"texture_t"))
+
+
+def needs_own_reader(data: bytes) -> bool:
+    """Whether ``read_ply`` must read this PLY rather than trimesh (the bytes of the whole
+    file or its start): triangle strips (trimesh returns a point cloud), or texture
+    coordinates with no ``TextureFile`` for them (trimesh then paints the mesh with a
+    grey placeholder texture of its own, where the file has no colour at all)."""
+    end = data.find(b"end_header")
+    if end < 0:
+        return False
+    head = data[:end]
+    if b"element tristrips" in head:
+        return True
+    if b"texturefile" in head.lower():
+        return False
+    props = {line.split()[-1] for line in head.splitlines() if line.strip().startswith(b"property")}
+    return b"texcoord" in props or any(a in props and b in props for a, b in _UV_NAMES)
 
 
 def _read_ascii(text: str, elements: list) -> dict:
@@ -192,7 +215,10 @@ def read_ply(data: bytes) -> dict:
         lists = next((c for c in parsed["tristrips"].values() if isinstance(c, list)), [])
         tris.append(strips_to_triangles(lists))
     if "face" in parsed:
-        lists = next((c for c in parsed["face"].values() if isinstance(c, list)), [])
+        face = parsed["face"]
+        # The vertex indices, not another list (a per-face ``texcoord``) that may come first.
+        named = [face[k] for k in ("vertex_indices", "vertex_index") if isinstance(face.get(k), list)]
+        lists = named[0] if named else next((c for c in face.values() if isinstance(c, list)), [])
         for poly in lists:
             poly = np.asarray(poly, dtype=np.int64)
             if len(poly) >= 3:

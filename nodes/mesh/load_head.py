@@ -9,7 +9,9 @@ the hair model cannot work on with one line that names the file and what is wron
 base colour travels with the mesh: per-vertex UVs and an sRGB texture, or per-vertex
 colours, kept aligned with the vertices through the clean-up (vertices are merged only
 where position, UV and colour all agree, so UV seams stay split). Built-in heads live in
-``assets/`` beside this module, are named ``builtin:NAME`` and carry a painted face.
+``assets/`` beside this module, are named ``builtin:NAME`` and carry a painted face;
+each is two closed parts, the head (first in the file) and a neck buried under its jaw
+(``builtin_head_part`` gives the head part alone, for measures that compare head sizes).
 """
 
 from __future__ import annotations
@@ -25,7 +27,7 @@ from hairgraph.types import HeadMesh
 
 ASSETS = Path(__file__).resolve().parent / "assets"
 BUILTIN_HEADS = {"builtin:head": "head.ply", "builtin:head2": "head2.ply"}
-# The painted face of each built-in head (see _face_texture.py), indexed by face_uv().
+# The painted face of each built-in head (see _face_texture.py), indexed by builtin_uv().
 BUILTIN_TEXTURES = {"builtin:head": "head_face.png", "builtin:head2": "head2_face.png"}
 EXTENSIONS = (".obj", ".ply", ".glb", ".gltf", ".stl", ".off")
 UNITS = {"m": 1.0, "cm": 0.01, "mm": 0.001, "in": 0.0254}
@@ -167,9 +169,9 @@ def _load_parts(p: Path, data: bytes, ext: str, label: str) -> list[dict]:
     """The triangle parts of the file, in its own coordinates, with their colours."""
     import trimesh
 
-    from ._ply import PlyError, has_tristrips, read_ply
+    from ._ply import PlyError, needs_own_reader, read_ply
 
-    if ext == ".ply" and has_tristrips(data[:65536]):
+    if ext == ".ply" and needs_own_reader(data[:65536]):
         try:
             r = read_ply(data)
         except (PlyError, ValueError, IndexError) as e:
@@ -361,6 +363,28 @@ def _builtin_texture(name: str) -> np.ndarray | None:
     return arr
 
 
+@functools.lru_cache(maxsize=4)
+def builtin_head_part(name: str) -> tuple[np.ndarray, np.ndarray]:
+    """The head part of a built-in head, without its neck, as the asset holds it.
+
+    name: a BUILTIN_HEADS key ("builtin:head", "builtin:head2")
+    returns: vertices (V, 3) float64 and faces (T, 3) int64 indexing them (read-only;
+        the file's first V vertices and T faces)
+    """
+    import trimesh
+
+    from ._face_texture import head_part
+
+    mesh = trimesh.load(str(ASSETS / BUILTIN_HEADS[name]), force="mesh", process=False)
+    v, f = np.asarray(mesh.vertices, dtype=np.float64), np.asarray(mesh.faces, dtype=np.int64)
+    keep = head_part(f, len(v))
+    remap = np.cumsum(keep) - 1
+    v, f = np.ascontiguousarray(v[keep]), np.ascontiguousarray(remap[f[keep[f[:, 0]]]])
+    v.setflags(write=False)
+    f.setflags(write=False)
+    return v, f
+
+
 def _orient(vertices: np.ndarray, faces: np.ndarray, geo: np.ndarray) -> tuple[np.ndarray, bool]:
     """Consistent outward winding for a closed surface; (T, 3) faces and whether closed.
 
@@ -398,7 +422,8 @@ class LoadHead:
     both. A scene's parts are joined (with their transforms); an open mesh loads with a
     warning. The base colour comes along: the UVs and base-colour texture (OBJ map_Kd,
     glTF baseColorTexture), or the vertex colours. Built-ins: ``builtin:head`` (the main
-    character) and ``builtin:head2`` (a rounder, wider second character), with a face.
+    character) and ``builtin:head2`` (a rounder, wider second character), with a face
+    and a neck (a second closed part under the jaw, part of the solid hair stays out of).
     """
 
     path = Param("builtin:head", kind="path", doc="mesh file (relative to the graph) or builtin:head / builtin:head2")
@@ -455,11 +480,13 @@ class LoadHead:
         r = _read_head(file, label)
         v, f = r["vertices"], r["faces"]
         if path in BUILTIN_HEADS:
-            from ._face_texture import face_uv
+            from ._face_texture import builtin_uv
 
             tex = _builtin_texture(path)
             if tex is not None:
-                r["uv"], r["texture"], r["vertex_colors"] = face_uv(v).astype(np.float32), tex, None
+                # The head part keeps its face map (from its own bounding box), the neck
+                # maps into a patch of plain skin.
+                r["uv"], r["texture"], r["vertex_colors"] = builtin_uv(v, f).astype(np.float32), tex, None
 
         rot = FRONT_ROTATIONS[front_axis] @ UP_ROTATIONS[up_axis]
         v = (v * UNITS[unit]) @ rot.T

@@ -19,7 +19,10 @@ the skin's tone ratios instead of using the flat skin colours. Locks can each ha
 their own palette (per group). The camera is the
 project's one pinhole model, ``hairgraph.types.Camera``: the render's pose is its
 ``gl_pose()`` and its intrinsics its focal length and image centre, so a rendered
-pixel is exactly where ``Camera.project`` puts the point.
+pixel is exactly where ``Camera.project`` puts the point. This is render.toon's reference
+renderer (``toon.render_chunk_reference``); the node draws with ``_toon_gl``, the same
+shading on the GPU, which the tests compare with this one. ``window``, ``palette``,
+``line_radii`` and the codes' conventions serve both.
 """
 
 from __future__ import annotations

@@ -1,9 +1,12 @@
-"""The ``render.toon`` node: cel-shaded frames of the head and the locks through pyrender.
+"""The ``render.toon`` node: cel-shaded frames of the head and the locks.
 
 It owns the node's parameters (the per-group hair palettes' validation included),
-the scene it builds per drawing (lock and head vertices with their code colours, and
-the head's own colours, texture or vertex colours, one per face corner) and the
-chunking of drawings into tasks; the shading is ``_toon``'s and the camera the
+the scene data of the shot (lock and head vertices, the head's own colours, texture or
+vertex colours, one per face corner), the chunking of drawings into tasks, and which
+renderer draws a chunk: ``_toon_gl.ToonGL`` (the shading, outlines and filtering in
+OpenGL, only the output image read back) or, where no OpenGL context can start, the
+numpy reference (``render_chunk_reference``: pyrender code renders shaded by
+``_toon.shade``), which the tests compare the fast one against. The camera is the
 project's one pinhole ``Camera``.
 """
 
@@ -32,6 +35,7 @@ from ._toon import (
     shade,
     window,
 )
+from ._toon_gl import GLUnavailable, ToonGL, unavailable
 
 
 def _colour(doc: str, default: list) -> Param:
@@ -149,11 +153,12 @@ def _load_background(path: str, width: int, height: int, ctx) -> np.ndarray:
     return np.asarray(pil, dtype=np.uint8)
 
 
-@node("render.toon", version=2, category="Render")
+# version 3: the GL renderer (lines differ slightly from version 2's, see _toon_gl); params unchanged
+@node("render.toon", version=3, category="Render", frame_aware=True, migrations={2: lambda p: dict(p)})
 class Toon:
     """Cel-shade the shot: flat tone bands, a hair highlight band, black outlines.
 
-    pyrender draws the head (posed per frame) and the lock meshes offscreen (EGL);
+    OpenGL draws the head (posed per frame) and the lock meshes offscreen (EGL);
     each pixel gets the lit, shadow (and with 3 bands a deep shadow) colour of its
     object by thresholds on N.L from the light, locks an optional crisp highlight
     band, and outlines are drawn on silhouettes, between locks and where a lock folds
@@ -164,7 +169,9 @@ class Toon:
     skin. ``group_colors`` gives the locks of a group their own palette. The camera
     is the Animation's per-frame camera (vertical field of view kept; the aspect is
     this node's width / height). Each distinct drawing is rendered once and held
-    frames reuse it.
+    frames reuse it. An evaluation of some frames only draws the drawings they show;
+    every drawing is kept by the digest of what it is made of, so one drawn for any
+    earlier request (or left unchanged by an edit) is not drawn again.
     """
 
     meshes = In(ThicknessMeshes, doc="the lock meshes from render.thickness")
@@ -209,10 +216,10 @@ class Toon:
 
     def compute(self, meshes, animation, head=None, *, ctx=None, **p) -> dict:
         w, h, s = int(p["width"]), int(p["height"]), int(p["supersample"])
-        t_n, k_n = meshes.n_frames, meshes.n_locks
-        if animation.n_frames != t_n or len(animation.lock_ids) != k_n:
+        t_n, k_n = animation.n_frames, meshes.n_locks
+        if (meshes.frame_numbers is None and meshes.n_frames != t_n) or len(animation.lock_ids) != k_n:
             raise NodeInputError(
-                f"meshes ({t_n} frames x {k_n} locks) and animation ({animation.n_frames} frames x "
+                f"meshes ({meshes.n_frames} frames x {k_n} locks) and animation ({t_n} frames x "
                 f"{len(animation.lock_ids)} locks) do not match"
             )
         if k_n + FIRST_LOCK_ID > SCALP_ID:
@@ -279,7 +286,16 @@ class Toon:
             all_faces = lock_faces.astype(np.int32)
             paint = None
 
-        uniq, frame_image = np.unique(drawing, return_inverse=True)
+        # The frames asked for (all, or a frame request's), the drawings they show, and
+        # each frame's image among those; a frame not asked for has none (-1).
+        wanted = ctx.shot_frames(t_n) if ctx is not None else np.arange(t_n)
+        uniq, shown = np.unique(drawing[wanted], return_inverse=True)
+        frame_image = np.full(t_n, -1, dtype=np.int64)
+        frame_image[wanted] = shown
+        try:
+            rows = meshes.rows(uniq)
+        except ValueError as e:
+            raise NodeInputError(str(e)) from None
         for d in uniq:  # refuse a camera looking nowhere here, not inside a worker
             try:
                 cams.camera(int(d), w * s, h * s).basis(where=f"the camera at frame {int(d)}")
@@ -307,38 +323,146 @@ class Toon:
             "head_ids": head_ids if head is not None else None,
             "head_paint": paint,
         }
+        # Each drawing is a piece of its own, found by the digest of everything it is made
+        # of: any request that drew it before (another frame range, the shot before a
+        # change of c that left this drawing's poses as they were) hands it back.
+        images: list = [None] * len(uniq)
+        digests = [None] * len(uniq)
+        if ctx is not None:
+            shot = _shot_digest(common, head is not None)
+            for i, (d, r) in enumerate(zip(uniq.tolist(), rows.tolist())):
+                digests[i] = _drawing_digest(shot, meshes, r, cams, animation.head_pose, d)
+                images[i] = ctx.lookup_piece(digests[i])
+        todo = np.flatnonzero([im is None for im in images])
         step = int(p["chunk_frames"])
+        chunks = [todo[i : i + step] for i in range(0, len(todo), step)]
         jobs = [
             {
                 **common,
-                "vertices": meshes.vertices[idx],
-                "normals": meshes.normals[idx],
-                "cam_positions": cams.positions[idx],
-                "cam_targets": cams.targets[idx],
-                "cam_ups": cams.ups[idx],
-                "fov_deg": cams.fov_deg[idx],
-                "head_pose": animation.head_pose[idx],
+                "vertices": meshes.vertices[rows[c]],
+                "normals": meshes.normals[rows[c]],
+                "cam_positions": cams.positions[uniq[c]],
+                "cam_targets": cams.targets[uniq[c]],
+                "cam_ups": cams.ups[uniq[c]],
+                "fov_deg": cams.fov_deg[uniq[c]],
+                "head_pose": animation.head_pose[uniq[c]],
             }
-            for idx in (uniq[i : i + step] for i in range(0, len(uniq), step))
+            for c in chunks
         ]
+
+        def keep(j: int, part: np.ndarray) -> None:  # as each chunk finishes: a cancel loses only those in flight
+            for i, image in zip(chunks[j], part):
+                images[i] = image
+                if ctx is not None:
+                    ctx.store_piece(digests[i], image)
+
         if ctx is not None:
-            parts = ctx.map(render_chunk, jobs, label="drawings", message=f"{len(uniq)} drawings")
+            why = unavailable(style, s, h, w)
+            if why is not None and jobs:
+                ctx.warn(
+                    f"the GL renderer cannot start here ({why}): drawing with the numpy reference, several times slower"
+                )
+            ctx.map(
+                render_chunk, jobs, label="drawings", message=f"{len(todo)} of {len(uniq)} drawings", on_result=keep
+            )
         else:
-            parts = [render_chunk(j) for j in jobs]
-        images = np.concatenate(parts) if parts else np.empty((0, h, w, 3), dtype=np.uint8)
-        return {"frames": Frames(images=images, frame_image=frame_image.astype(np.int32), fps=float(animation.fps))}
+            for j, job in enumerate(jobs):
+                keep(j, render_chunk(job))
+        stacked = np.stack(images) if images else np.empty((0, h, w, 3), dtype=np.uint8)
+        return {"frames": Frames(images=stacked, frame_image=frame_image.astype(np.int32), fps=float(animation.fps))}
+
+
+def _digest_update(h, value) -> None:
+    if isinstance(value, np.ndarray):
+        a = np.ascontiguousarray(value)
+        h.update(f"{a.dtype.str}{a.shape}".encode())
+        h.update(a.tobytes())
+    elif isinstance(value, dict):
+        for k in sorted(value):
+            h.update(str(k).encode())
+            _digest_update(h, value[k])
+    else:
+        h.update(repr(value).encode())
+
+
+def _shot_digest(common: dict, with_head: bool) -> bytes:
+    """SHA-256 of what every drawing of the shot shares: size, style, palette, background,
+    topology, ids, the head and its colours (the ``common`` part of a chunk's job)."""
+    import hashlib
+
+    h = hashlib.sha256(b"toon-shot|" + (b"head" if with_head else b"no head"))
+    _digest_update(h, common)
+    return h.digest()
+
+
+def _drawing_digest(shot: bytes, meshes: ThicknessMeshes, row: int, cams, head_pose, frame: int) -> str:
+    """The digest of one drawing: the shot's, its lock meshes, its camera, its head pose."""
+    import hashlib
+
+    h = hashlib.sha256(shot)
+    for a in (
+        meshes.vertices[row],
+        meshes.normals[row],
+        cams.positions[frame],
+        cams.targets[frame],
+        cams.ups[frame],
+        np.float64(cams.fov_deg[frame]),
+        head_pose[frame],
+    ):
+        _digest_update(h, np.asarray(a))
+    return h.hexdigest()
 
 
 def render_chunk(job: dict) -> np.ndarray:
-    """Render one chunk of drawings (module-level, so a Dask worker can run it).
+    """Render one chunk of drawings (module-level, so a Dask worker can run it) with the
+    GL renderer, or with the numpy reference where it cannot start (same job, same
+    output, pixels within the tolerance tests/nodes/test_render_toon_gl.py states; the
+    node warns when it cannot start where the node runs, a worker falls back silently).
 
     job: vertices, normals (N, K, V, 3); cam_positions, cam_targets, cam_ups (N, 3);
         fov_deg (N,); head_pose (N, 4, 4); and the shot's width, height, supersample,
         style, palette, background, sides, faces, lock_ids, head_vertices, head_normals,
         head_ids, head_paint (None, or ``HeadPaint``'s arguments: the head's own colours
         per face corner)
-    returns: (N, height, width, 3) uint8, the same pixels whichever process renders them
+    returns: (N, height, width, 3) uint8, the same pixels whichever process of one machine renders them
     """
+    w, h, s = job["width"], job["height"], job["supersample"]
+    hv = job["head_vertices"]
+    try:
+        renderer = ToonGL(
+            w,
+            h,
+            s,
+            job["style"],
+            job["palette"],
+            job["background"],
+            job["faces"],
+            job["lock_ids"],
+            job["sides"],
+            hv,
+            job["head_normals"],
+            job["head_ids"],
+            job.get("head_paint") if hv is not None else None,
+        )
+    except GLUnavailable:
+        return render_chunk_reference(job)
+    n = len(job["fov_deg"])
+    images = np.empty((n, h, w, 3), dtype=np.uint8)
+    try:
+        for i in range(n):
+            fov = float(job["fov_deg"][i])
+            camera = frame_camera(job["cam_positions"][i], job["cam_targets"][i], job["cam_ups"][i], fov, w * s, h * s)
+            pose = job["head_pose"][i] if hv is not None else None
+            images[i] = renderer.render(job["vertices"][i], job["normals"][i], camera, pose)
+    finally:
+        renderer.close()
+    return images
+
+
+def render_chunk_reference(job: dict) -> np.ndarray:
+    """``render_chunk`` by the numpy reference: pyrender FLAT renders of the code
+    colours (and of the head's own colours) shaded by ``_toon.shade``. Same job, same
+    output shape; several times slower."""
     w, h, s, style = job["width"], job["height"], job["supersample"], job["style"]
     hv, hn = job["head_vertices"], job["head_normals"]
     paint = HeadPaint(**job["head_paint"]) if job.get("head_paint") and hv is not None else None

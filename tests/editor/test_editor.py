@@ -135,7 +135,7 @@ def test_save_and_reopen_identical(make_window, test_registry, qtbot, tmp_path):
     assert w2.open_file(path, confirm=False)
     assert dumps(w2.graph) == text
     assert dumps(load(path, test_registry)) == text
-    assert str(path.resolve()) in w2.recent_files()
+    assert str(path.resolve()) in w2.documents.recent_files()
 
 
 def test_cancel_long_evaluation(make_window, test_registry, qtbot):
@@ -162,8 +162,7 @@ def test_autosave_and_recover(make_window, test_registry, qtbot, tmp_path):
     rp = w.autosave()
     assert rp is not None and rp.exists()
     # "crash": a new editor opens the same file and is offered the recovery
-    w.force_dirty = False
-    w.doc.undo.setClean()
+    w.documents.mark_clean()
     w2 = make_window(test_registry)
     asked = []
     w2.ask = lambda title, text, buttons, default: asked.append(title) or QMessageBox.Yes
@@ -305,7 +304,7 @@ def test_rename_from_the_title_follows_everywhere_and_recomputes_nothing(make_wi
     assert w.states[new][0] == "ok" and item.state == "ok"
     assert w.doc.undo.count() == n_undo + 1
     # nothing was dirtied, nothing is scheduled, and an evaluation serves everything cached
-    assert not w._eval_timer.isActive()
+    assert not w.live.is_scheduled()
     w.evaluate_now()
     assert w.wait_for_evaluation(20) == "ok"
     assert w.last_computed == []

@@ -13,6 +13,7 @@ from hairgraph.types import Colliders
 from hairgraph_nodes.common.colliders import (
     build_colliders,
     clearance,
+    closed_parts,
     inside_fraction,
     keep_outside,
     parse_user_colliders,
@@ -31,7 +32,10 @@ def head_colliders() -> Colliders:
 def test_grid_distance_matches_the_mesh_near_the_surface(head_colliders):
     rng = np.random.default_rng(0)
     p = rng.normal(size=(4000, 3)) * 0.08
-    exact = igl.signed_distance(p, np.asarray(HEAD.vertices, float), np.asarray(HEAD.faces, np.int64))[0]
+    v, f = np.asarray(HEAD.vertices, float), np.asarray(HEAD.faces, np.int64)
+    # the head and its neck are two closed parts: the solid's distance is the least of
+    # theirs (exact outside; inside, the surfaces hidden in the overlap do not count)
+    exact = np.min([igl.signed_distance(p, v, pf)[0] for pf in closed_parts(v, f)], axis=0)
     d, n = head_colliders.sdf_distance(p)
     band = np.abs(exact) < 0.02  # where a lock can touch the head
     assert band.sum() > 200

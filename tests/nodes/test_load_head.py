@@ -6,7 +6,7 @@ import trimesh
 
 from hairgraph import EvalContext, NodeInputError
 from hairgraph_nodes.mesh._surface import closest_points, winding_numbers
-from hairgraph_nodes.mesh.load_head import LoadHead
+from hairgraph_nodes.mesh.load_head import LoadHead, builtin_head_part
 
 NT = LoadHead.__hairgraph_node__
 
@@ -23,15 +23,19 @@ def test_builtin_heads(tmp_path, name):
     assert np.isfinite(head.vertices).all()
     mesh = head.to_trimesh()
     assert mesh.is_watertight and mesh.is_winding_consistent and mesh.volume > 0
-    ext = np.ptp(head.vertices, axis=0)
+    # The head part (the neck comes after it, see test_builtin_neck.py) is the head space's
+    # reference: about 20 cm tall and centred on the origin.
+    hv, _ = builtin_head_part(name)
+    np.testing.assert_array_equal(head.vertices[: len(hv)], hv)
+    ext = np.ptp(hv, axis=0)
     assert 0.18 <= ext[1] <= 0.25  # height, metres
-    assert np.abs(head.vertices.mean(axis=0)).max() < 0.02  # origin near the centre
+    assert np.abs(hv.mean(axis=0)).max() < 0.02  # origin near the centre
     assert head.name == name
 
 
 def test_builtin_heads_differ(tmp_path):
     a, b = load(tmp_path, path="builtin:head"), load(tmp_path, path="builtin:head2")
-    ea, eb = np.ptp(a.vertices, axis=0), np.ptp(b.vertices, axis=0)
+    ea, eb = (np.ptp(builtin_head_part(h.name)[0], axis=0) for h in (a, b))
     assert eb[0] / eb[1] > ea[0] / ea[1] + 0.15  # the second head is clearly wider
 
 
@@ -186,6 +190,66 @@ def test_uv_seams_are_not_merged(tmp_path):
         np.testing.assert_allclose(got[key], np.sort(uv[3 * k : 3 * k + 3], axis=0), atol=1e-6)
     assert not any("watertight" in w for w in ctx.warnings)
     assert trimesh.Trimesh(head.vertices, head.faces).volume > 0  # merged by position: outward
+
+
+def _write_uv_ply(path, v, f, uv, encoding, colours=None, texture_file=None):
+    """A PLY with per-vertex s, t (and red, green, blue), written by hand as tools do."""
+    props = [("x", "f4"), ("y", "f4"), ("z", "f4"), ("s", "f4"), ("t", "f4")]
+    if colours is not None:
+        props += [("red", "u1"), ("green", "u1"), ("blue", "u1")]
+    names = {"f4": "float", "u1": "uchar"}
+    head = ["ply", f"format {encoding} 1.0"]
+    head += [f"comment TextureFile {texture_file}"] if texture_file else []
+    head += [f"element vertex {len(v)}", *(f"property {names[t]} {n}" for n, t in props)]
+    head += [f"element face {len(f)}", "property list uchar int vertex_indices", "end_header"]
+    cols = [v[:, 0], v[:, 1], v[:, 2], uv[:, 0], uv[:, 1]] + ([] if colours is None else list(colours.T))
+    if encoding == "ascii":
+        rows = [" ".join(str(c[i]) for c in cols) for i in range(len(v))]
+        body = "\n".join(rows + [f"3 {a} {b} {c}" for a, b, c in f]) + "\n"
+        path.write_text("\n".join(head) + "\n" + body)
+        return
+    vert = np.zeros(len(v), dtype=[(n, "<" + t) for n, t in props])
+    for (n, _), c in zip(props, cols):
+        vert[n] = c
+    face = np.zeros(len(f), dtype=[("n", "u1"), ("i", "<i4", (3,))])
+    face["n"], face["i"] = 3, f
+    path.write_bytes(("\n".join(head) + "\n").encode() + vert.tobytes() + face.tobytes())
+
+
+@pytest.mark.parametrize("encoding", ["ascii", "binary_little_endian"])
+def test_ply_of_two_parts_with_uv(tmp_path, encoding):
+    """A head and a neck as two closed parts of one PLY with UVs (and no texture file):
+    both parts load in the file's vertex order, closed, without a made-up texture; with
+    vertex colours too they are kept; with a TextureFile the texture is used."""
+    head_v, head_f = _sphere()
+    neck = trimesh.creation.cylinder(radius=0.03, height=0.15)
+    neck.apply_translation([0.0, -0.12, 0.0])  # its top 3 cm inside the sphere
+    v = np.concatenate([head_v, neck.vertices])
+    f = np.concatenate([head_f, np.asarray(neck.faces) + len(head_v)])
+    uv = np.stack([0.5 + 2.0 * v[:, 0], 0.5 + 2.0 * v[:, 2]], axis=1)
+    _write_uv_ply(tmp_path / "two.ply", v, f, uv, encoding)
+    ctx = EvalContext("head", base_dir=tmp_path)
+    head = LoadHead().compute(**{**NT.default_params(), "path": "two.ply"}, ctx=ctx)["head"]
+    np.testing.assert_allclose(head.vertices, v.astype(np.float32), atol=0)
+    np.testing.assert_array_equal(head.faces, f)
+    mesh = head.to_trimesh()
+    assert mesh.body_count == 2 and mesh.is_watertight and mesh.volume > 0
+    assert head.texture is None and head.uv is None and head.vertex_colors is None  # flat skin, not trimesh's grey
+    assert not ctx.warnings
+
+    colours = np.tile(np.array([[200, 40, 40]], np.uint8), (len(v), 1))
+    colours[len(head_v) :] = (40, 40, 200)
+    _write_uv_ply(tmp_path / "coloured.ply", v, f, uv, encoding, colours=colours)
+    head = load(tmp_path, path="coloured.ply")
+    np.testing.assert_array_equal(head.vertex_colors, colours)
+
+    img, arr = _image()
+    img.save(tmp_path / "skin.png")
+    _write_uv_ply(tmp_path / "textured.ply", v, f, uv, encoding, texture_file="skin.png")
+    head = load(tmp_path, path="textured.ply")
+    np.testing.assert_array_equal(head.texture, arr)
+    idx = _by_position(head.vertices, v)
+    np.testing.assert_allclose(head.uv, uv[idx], atol=1e-6)
 
 
 @pytest.mark.parametrize("channels", [3, 4])

@@ -40,6 +40,8 @@ def test_round_trip_keeps_segment_angles_and_lengths(db, tmp_path):
     size = save_motion_db(db, tmp_path / "m.hgdb")
     back = load_motion_db(tmp_path / "m.hgdb")
     raw = db.points.nbytes + db.velocities.nbytes + db.boundary.nbytes
+    if db.colliders is not None:  # the head's distance grid travels too (the neck's included)
+        raw += db.colliders.sdf.nbytes
     assert size < raw / 8  # the compact encoding
     (d0, l0), (d1, l1) = _angles(db.points), _angles(back.points)
     assert np.degrees(np.arccos(np.clip((d0 * d1).sum(-1), -1, 1))).max() < 0.2

@@ -106,7 +106,8 @@ def test_outlines_on_silhouettes_and_background_elsewhere(scene, default_frames)
     for img, strict in ((render(scene, supersample=1).images[0].astype(int), True), (default_frames.images[0], False)):
         img = img.astype(int)
         is_bg = (img == bg).all(-1)
-        assert is_bg[0].all() and is_bg[-1].all() and is_bg[:, 0].all() and is_bg[:, -1].all()
+        # (not the bottom row: the built-in head's neck runs out of the frame there)
+        assert is_bg[0].all() and is_bg[:, 0].all() and is_bg[:, -1].all()
         assert is_bg.mean() > 0.3
         # Walking inward from the silhouette, every row meets ink (AA: a clearly darker pixel) at once.
         dark = (img == ink).all(-1) if strict else img.sum(-1) < 0.6 * bg.sum()

@@ -1,0 +1,7 @@
+#version 410 core
+// One triangle covering the viewport: the full-screen passes of render.toon.
+
+void main() {
+    vec2 p = vec2(float((gl_VertexID << 1) & 2), float(gl_VertexID & 2));
+    gl_Position = vec4(2.0 * p - 1.0, 0.0, 1.0);
+}

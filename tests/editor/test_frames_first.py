@@ -1,0 +1,75 @@
+"""The editor evaluates the frame in the viewer first: after an edit the viewed frame is
+drawn and shown before the rest of the shot is rendered in the background, a newer edit
+drops the rest of an older job, and scrubbing to a frame not drawn yet shows that it is
+being rendered (never another frame's image)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+
+from tests.conftest import ROOT
+
+WIND = ROOT / "graphs" / "wind_demo.hgraph"
+
+
+def _small_wind_demo(w):
+    assert w.open_file(WIND, confirm=False, offer_recovery=False)
+    for ref, value in json.loads(WIND.read_text())["ui"]["test_overrides"].items():
+        w.graph.set(ref, value)
+
+
+def test_the_viewed_frame_is_shown_before_the_others(make_window, qtbot):
+    w = make_window(auto_eval=False)
+    _small_wind_demo(w)
+    w.evaluate_now()
+    assert w.wait_for_evaluation(600) == "ok"
+    w.frame_viewer.slider.setValue(30)
+
+    shown = []
+    w.frames_shown.connect(lambda frames: shown.append((frames, w.outputs["toon"]["frames"])))
+    w.graph.set("transition.c", 0.37)
+    with qtbot.waitSignal(w.frames_shown, timeout=600_000):
+        w.evaluate_now()
+    (frames, partial), = shown
+    assert frames == (30,)
+    assert partial.rendered().tolist() == [30]  # nothing else drawn yet
+    assert w.frame_viewer.has_frame(30) and w.frame_viewer.image.image is not None
+    assert w.wait_for_evaluation(600) == "ok"
+    whole = w.outputs["toon"]["frames"]
+    assert whole.rendered().tolist() == list(range(whole.n_frames))
+    np.testing.assert_array_equal(whole.frame(30), partial.frame(30))
+
+
+def test_a_newer_edit_drops_the_rest_of_the_older_job(make_window, qtbot):
+    w = make_window(auto_eval=False)
+    _small_wind_demo(w)
+    w.evaluate_now()
+    assert w.wait_for_evaluation(600) == "ok"
+    w.graph.set("transition.c", 0.5)
+    with qtbot.waitSignal(w.frames_shown, timeout=600_000):
+        w.evaluate_now()
+    first_gen = w.gen
+    w.graph.set("transition.c", 2.0)  # while the first job renders the rest
+    w.evaluate_now()
+    assert w.wait_for_evaluation(600) == "ok"
+    assert w.gen == first_gen + 1
+    whole = w.outputs["toon"]["frames"]
+    assert whole.rendered().tolist() == list(range(whole.n_frames))
+    # the shown shot is the newest c's: the transition output it came from says so
+    assert w.graph.get("transition.c") == 2.0 and "evaluated" in w.status_label.text()
+
+
+def test_a_frame_not_drawn_yet_says_so(make_window, qtbot):
+    from hairgraph.types.render import Frames
+
+    w = make_window(auto_eval=False)
+    images = np.zeros((1, 8, 8, 3), np.uint8)
+    part = Frames(images=images, frame_image=np.array([-1, 0, -1], np.int32), fps=24.0)
+    w.frame_viewer.set_data({"toon": {"frames": part}}, ["toon"], None)
+    w.frame_viewer.slider.setValue(1)
+    assert w.frame_viewer.has_frame(1) and w.frame_viewer.image.image is not None
+    w.frame_viewer.slider.setValue(2)
+    assert not w.frame_viewer.has_frame(2)
+    assert w.frame_viewer.image.image is None and "rendering" in w.frame_viewer.image.placeholder
