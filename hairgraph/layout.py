@@ -8,7 +8,7 @@ its first consumer), a few barycenter sweeps order each column to reduce crossin
 (wires spanning several columns count through placeholder nodes), and each column is
 placed as close as it can to the ports it connects to without overlapping. It is pure
 (no Qt) and deterministic: the same graph gives the same positions, so the editor's
-"Lay out graph" command and graphs/_make_graphs.py agree.
+"Lay out graph" command and tools/make_graphs.py agree.
 """
 
 from __future__ import annotations

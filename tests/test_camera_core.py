@@ -1,5 +1,5 @@
-"""The one pinhole camera core: every path that projects (``Camera.project``, the
-``_pinhole`` wrappers, the matcher's database projection, the editor's ``Cam``, the SVG
+"""The one pinhole camera core: every path that projects (``Camera.project``, a camera
+checked by ``make_camera``, the matcher's database projection, the editor's ``Cam``, the SVG
 exporter and the toon renderer's pyrender camera) puts a world point on the same
 pixel, and ``Camera.ray`` through that pixel hits the point again."""
 
@@ -12,7 +12,7 @@ os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
 
 from hairgraph.types import Camera, CameraTrack  # noqa: E402
 from hairgraph.types.animation import CameraError  # noqa: E402
-from hairgraph_nodes.camera import _pinhole  # noqa: E402
+from hairgraph_nodes.common import cameras  # noqa: E402
 from hairgraph_nodes.export.svg import lock_paths  # noqa: E402
 from hairgraph_nodes.match._project import project_database  # noqa: E402
 
@@ -64,11 +64,13 @@ def test_numpy_paths_agree(name):
     assert np.abs(uv - _reference(pts, cam)).max() < 1e-9
     assert ((uv > 0) & (uv < [cam.width, cam.height])).all()
 
-    uv_p, depth_p = _pinhole.project(pts, cam)
+    # camera.key's and sketch.load's checked construction makes the same camera.
+    checked = cameras.make_camera(cam.position, cam.target, cam.up, cam.fov_deg, cam.width, cam.height)
+    uv_p, depth_p = checked.project(pts)
     assert np.abs(uv_p - uv).max() < 1e-9 and np.abs(depth_p - depth).max() < 1e-12
-    assert np.array_equal(_pinhole.basis(cam), cam.basis())
-    assert _pinhole.focal_pixels(cam) == cam.focal_pixels()
-    assert np.array_equal(_pinhole.view_rays(pts, cam), cam.view_rays(pts))
+    assert np.array_equal(checked.basis(), cam.basis())
+    assert checked.focal_pixels() == cam.focal_pixels()
+    assert np.array_equal(checked.view_rays(pts), cam.view_rays(pts))
 
     # The editor's camera carries no image size: it passes it per call.
     render2d = pytest.importorskip("hairgraph.editor.render2d")
@@ -152,7 +154,7 @@ def test_conventions_and_degenerate_cameras():
     assert np.allclose(uv, [160, 120]) and np.isclose(z, 1.0)
     assert cam.project(np.array([0.1, 0.0, 0.0]))[0][0] > 160  # +x right
     assert cam.project(np.array([0.0, 0.1, 0.0]))[0][1] < 120  # up is toward v = 0
-    assert _pinhole.CameraError is CameraError and issubclass(CameraError, ValueError)
+    assert cameras.CameraError is CameraError and issubclass(CameraError, ValueError)
     for kw, msg in (
         (dict(target=np.array([0.0, 0.0, 1.0])), "looks nowhere"),
         (dict(up=np.zeros(3)), "zero vector"),

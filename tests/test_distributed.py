@@ -64,7 +64,9 @@ def test_chunks_cached_by_workers_are_reused(cluster, tmp_path):
     assert [o["value"] for o in out] == [i * i for i in range(6)]
     # a later run finds every chunk in the cache and submits nothing
     before = cluster.client.run_on_scheduler(lambda dask_scheduler: len(dask_scheduler.tasks))
-    again = cluster.map(square_or_die, items, keys=keys, disk=disk, on_done=lambda i, n, value: None, cancelled=lambda: False)
+    again = cluster.map(
+        square_or_die, items, keys=keys, disk=disk, on_done=lambda i, n, value: None, cancelled=lambda: False
+    )
     assert [o["value"] for o in again] == [o["value"] for o in out]
     assert cluster.client.run_on_scheduler(lambda dask_scheduler: len(dask_scheduler.tasks)) <= before
 
@@ -85,18 +87,15 @@ def test_a_worker_dying_mid_run_costs_a_retry_not_the_run(cluster, tmp_path):
 
 
 def test_wind_demo_on_a_two_worker_cluster_equals_the_local_run(cluster, tmp_path):
-    import json
 
     from hairgraph.fileformat import load
     from tests.conftest import ROOT
+    from tests.support.small_graphs import shrink
 
     path = ROOT / "graphs" / "wind_demo.hgraph"
-    overrides = json.loads(path.read_text())["ui"]["test_overrides"]
 
     def run(executor, out):
-        g = load(path)
-        for ref, value in overrides.items():
-            g.set(ref, value)
+        g = shrink(load(path), path)
         g.set("sim.chunk_designs", 2)  # several simulation tasks ...
         g.set("toon.chunk_frames", 8)  # ... and several render tasks
         ev = Evaluator(g, out_dir=out, executor=executor, disk=DiskCache(tmp_path / "cache") if executor else None)

@@ -12,6 +12,7 @@ from pathlib import Path
 import pytest
 
 from tests.conftest import ROOT
+from tests.support.small_graphs import set_args
 
 GRAPHS = sorted((ROOT / "graphs").glob("*.hgraph"))
 
@@ -23,10 +24,8 @@ def test_there_are_example_graphs():
 @pytest.mark.parametrize("path", GRAPHS, ids=[p.stem for p in GRAPHS])
 def test_example_graph_runs_headless(run_cli, tmp_path, path: Path):
     assert run_cli("validate", path).returncode == 0
-    overrides = json.loads(path.read_text()).get("ui", {}).get("test_overrides", {})
-    sets = [a for k, v in overrides.items() for a in ("--set", f"{k}={json.dumps(v)}")]
     out = tmp_path / "out"
-    res = run_cli("run", path, "--out", out, "--no-cache", *sets, timeout=600)
+    res = run_cli("run", path, "--out", out, "--no-cache", *set_args(path), timeout=600)
     assert res.returncode == 0, res.stderr[-2000:]
     report = json.loads((out / "report.json").read_text())
     assert report["nodes"] and not report.get("errors")

@@ -10,18 +10,10 @@ import pytest
 import hairgraph
 from hairgraph.cli import main
 from hairgraph.evaluate import Evaluator
+from tests.support.small_graphs import set_args, small_graph
 
 GRAPHS = Path(__file__).resolve().parent.parent / "graphs"
-REDUCED = [  # 8 wind designs, half a second, 8 links: seconds even on the numpy fallback
-    "impulses.grid_directions=4",
-    "impulses.grid_strengths=[1.0,2.0]",
-    "impulses.grid_elevations_deg=[0.0]",
-    "impulses.grid_starts=[0.0]",
-    "sim.duration=0.5",
-    "strands.links=8",
-    "toon.width=320",
-    "toon.height=180",
-]
+# The graphs' own test overrides: 8 wind designs, half a second, 8 links, small frames
 
 
 def sketched(graph: str) -> list[tuple[int, str]]:
@@ -42,9 +34,7 @@ def sketched(graph: str) -> list[tuple[int, str]]:
 
 @pytest.mark.parametrize("graph", ["wind_demo.hgraph", "head_turn.hgraph", "second_character.hgraph"])
 def test_graph_runs_headless_and_reports_matches(graph, tmp_path):
-    args = ["run", str(GRAPHS / graph), "--out", str(tmp_path), "--no-cache", "--quiet"]
-    for s in REDUCED:
-        args += ["--set", s]
+    args = ["run", str(GRAPHS / graph), "--out", str(tmp_path), "--no-cache", "--quiet", *set_args(GRAPHS / graph)]
     assert main(args) == 0
     report = json.loads((tmp_path / "report.json").read_text())
     rows = report["matches"]
@@ -57,10 +47,7 @@ def test_graph_runs_headless_and_reports_matches(graph, tmp_path):
 
 
 def test_wind_demo_animation_and_changing_c_rematches_nothing():
-    g = hairgraph.load(GRAPHS / "wind_demo.hgraph")
-    for s in REDUCED:
-        ref, value = s.split("=")
-        g.set(ref, json.loads(value))
+    g = small_graph(GRAPHS / "wind_demo.hgraph")
     ev = Evaluator(g)
     r = ev.evaluate(["twos.held"])
     assert r.ok, r.errors
@@ -78,8 +65,7 @@ def test_wind_demo_animation_and_changing_c_rematches_nothing():
 
 def test_an_unchanged_rerun_reports_every_node_and_the_matches(tmp_path):
     args = ["run", str(GRAPHS / "wind_demo.hgraph"), "--cache", str(tmp_path / "cache"), "--quiet"]
-    for s in REDUCED:
-        args += ["--set", s]
+    args += set_args(GRAPHS / "wind_demo.hgraph")
     out = tmp_path / "out"
     assert main([*args, "--out", str(out)]) == 0
     cold = json.loads((out / "report.json").read_text())

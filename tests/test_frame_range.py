@@ -13,24 +13,17 @@ import imageio.v3 as iio
 import numpy as np
 import pytest
 
-import hairgraph
 from hairgraph.errors import InputError
 from hairgraph.evaluate import Evaluator
 from hairgraph.frame_set import format_frames, parse_frames
 from tests.conftest import ROOT
+from tests.support.small_graphs import set_args, small_graph
 
 WIND = ROOT / "graphs" / "wind_demo.hgraph"
 
 
-def _overrides(path=WIND) -> dict:
-    return json.loads(path.read_text())["ui"]["test_overrides"]
-
-
 def _small_wind_demo():
-    g = hairgraph.load(WIND)
-    for ref, value in _overrides().items():
-        g.set(ref, value)
-    return g
+    return small_graph(WIND)
 
 
 def test_frame_lists_parse_and_print():
@@ -52,7 +45,7 @@ def two_runs(tmp_path_factory):
 
     from tests.conftest import cli_env
 
-    sets = [a for k, v in _overrides().items() for a in ("--set", f"{k}={json.dumps(v)}")]
+    sets = set_args(WIND)
     base = tmp_path_factory.mktemp("frames")
     outs = {}
     for name, extra in (("full", []), ("part", ["--frames", "3-5,9"])):
@@ -120,8 +113,10 @@ def test_usd_of_a_frame_range_has_only_those_time_samples(two_runs):
 
 
 def test_frames_past_the_shot_are_one_clear_line(run_cli, tmp_path):
-    sets = [a for k, v in _overrides().items() for a in ("--set", f"{k}={json.dumps(v)}")]
-    res = run_cli("run", WIND, "--out", tmp_path / "o", "--no-cache", "--quiet", "--frames", "118-125", *sets, timeout=600)
+    sets = set_args(WIND)
+    res = run_cli(
+        "run", WIND, "--out", tmp_path / "o", "--no-cache", "--quiet", "--frames", "118-125", *sets, timeout=600
+    )
     assert res.returncode == 2
     assert "frames 120-125: the shot has 120 frames (0-119)" in res.stderr
     assert len(res.stderr.strip().splitlines()) == 1

@@ -91,4 +91,4 @@ def test_shipped_graphs_are_saved_laid_out(path):
     assert not _backward_wires(g, pos)
     assert not _overlaps(g, pos)
     saved = {nid: tuple(n["ui"]["pos"]) for nid, n in json.loads(path.read_text())["nodes"].items()}
-    assert saved == pos, "lay the graphs out again: python graphs/_make_graphs.py --positions"
+    assert saved == pos, "lay the graphs out again: python tools/make_graphs.py --positions"

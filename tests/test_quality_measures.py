@@ -5,7 +5,7 @@ import pytest
 
 from hairgraph.types import Animation, CameraTrack, HeadMesh
 from hairgraph.types.sketch import Sketch, Sketches
-from hairgraph_nodes.camera._pinhole import make_camera, project
+from hairgraph_nodes.common.cameras import make_camera
 from tests.support import quality as q
 
 
@@ -117,7 +117,7 @@ def test_straight_lock_against_a_shifted_straight_stroke():
     pts = np.zeros((T, K, L + 1, 3))
     x = 0.1 * np.linspace(0.0, 1.0, L + 1) ** 2  # unequal 3D spacing: the fit resamples by image arc
     pts[2, 1] = np.stack([x - 0.05, np.zeros_like(x), np.zeros_like(x)], 1)
-    uv, _ = project(pts[2, 1], CAM)
+    uv, _ = CAM.project(pts[2, 1])
     straight = q.resample_equal_arc(uv, L + 1)
     assert np.allclose(np.diff(straight, axis=0), np.diff(straight, axis=0)[0])  # equal steps on a line
     offset = np.array([3.0, 4.0])
@@ -136,7 +136,7 @@ def test_rotated_stroke_gives_its_angle_and_chord_distances():
     L = 6
     pts = np.zeros((1, 1, L + 1, 3))
     pts[0, 0, :, 1] = -np.linspace(0.0, 0.08, L + 1)  # hanging straight down
-    uv, _ = project(pts[0, 0], CAM)
+    uv, _ = CAM.project(pts[0, 0])
     theta = 0.25
     R = np.array([[np.cos(theta), -np.sin(theta)], [np.sin(theta), np.cos(theta)]])
     rot = (uv - uv[0]) @ R.T + uv[0]

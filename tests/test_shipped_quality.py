@@ -15,7 +15,6 @@ a regression that turns good strokes into warned ones fails.
 from __future__ import annotations
 
 import dataclasses
-import json
 
 import numpy as np
 import pytest
@@ -24,6 +23,7 @@ import hairgraph
 from hairgraph.evaluate import Evaluator
 from tests.conftest import ROOT
 from tests.support import quality as q
+from tests.support.small_graphs import overrides_of
 from tests.support.tools import load_tool
 
 report = load_tool("quality_report")
@@ -98,7 +98,7 @@ def test_shipped_graph_keeps_hair_outside_and_lands_on_its_sketches(name, may_wa
 
 def test_per_lock_matching_keeps_roots_on_the_scalp_with_head_moves():
     g = hairgraph.load(ROOT / "graphs" / "wind_demo.hgraph")
-    for k, v in json.loads((ROOT / "graphs" / "wind_demo.hgraph").read_text())["ui"]["test_overrides"].items():
+    for k, v in overrides_of(ROOT / "graphs" / "wind_demo.hgraph").items():
         if k.startswith(("impulses.", "sim.")):
             g.set(k, v)
     g.set("impulses.grid_kinds", ["wind", "head_move"])

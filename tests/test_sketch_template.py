@@ -22,11 +22,12 @@ from hairgraph.cache import DiskCache
 from hairgraph.evaluate import Evaluator
 from hairgraph.fileformat import load
 from tests.conftest import ROOT, cli_env
+from tests.support.small_graphs import overrides_of, set_args
 
 WIND = ROOT / "graphs" / "wind_demo.hgraph"
 FRAME = 30
-OVERRIDES = json.loads(WIND.read_text())["ui"]["test_overrides"]
-SETS = [a for k, v in OVERRIDES.items() for a in ("--set", f"{k}={json.dumps(v)}")]
+OVERRIDES = overrides_of(WIND)
+SETS = set_args(WIND)
 
 
 def _cli(*args, cwd, cache_env=None, timeout=600):
@@ -69,7 +70,7 @@ def _graph(cache):
 
 def test_template_svg_round_trips_through_sketch_load(shot):
     from hairgraph.sketch_template import build_template
-    from hairgraph_nodes.sketch._resample import resample_polyline
+    from hairgraph_nodes.common.arc_length import resample_polyline
 
     _d, cache, svg = shot
     text = svg.read_text()
@@ -176,7 +177,7 @@ def hair():
 
 
 def _roots(hair, cam=CAM, w=640, h=360):
-    from hairgraph_nodes.camera._pinhole import make_camera
+    from hairgraph_nodes.common.cameras import make_camera
 
     c = make_camera(cam["position"], cam["target"], cam["up"], cam["fov_deg"], w, h)
     uv, _ = c.project(np.asarray(hair.rest_points, np.float64))

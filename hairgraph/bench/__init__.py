@@ -3,6 +3,10 @@
 This package owns running a named benchmark and shaping its result as docs/CONTRACTS.md's JSON
 object ``{"bench", "machine", "results": {KEY: {"seconds", "rate", "unit", "repeats"}},
 "ratios"}`` (seconds are medians over repeats: these machines are small and noisy).
+The benchmarks themselves are its modules, outside the node library they measure:
+``engine`` (``hairgraph bench engine``), ``hc16`` and ``scale`` (``sim``, the HC16
+workload and the distributed scale run), ``pipeline`` and ``render`` (``pipeline``);
+the editor's is ``hairgraph.editor.bench`` (``editor``, Qt).
 """
 
 from __future__ import annotations
@@ -57,7 +61,7 @@ def run(name: str, *, repeats: int | None = None, options: dict | None = None) -
         return run_scale_bench(designs=options["designs"], repeats=repeats or 3)
     if name == "sim":
         try:
-            from hairgraph_nodes.sim._hc16 import run_hc16
+            from .hc16 import run_hc16
         except ImportError as e:
             raise InputError(f"the sim benchmark needs the simulation nodes: {e}") from None
         kwargs = {"repeats": repeats or 3, "save": options.get("save")}
@@ -66,7 +70,7 @@ def run(name: str, *, repeats: int | None = None, options: dict | None = None) -
         return run_hc16(**kwargs)
     if name == "pipeline":
         try:
-            from hairgraph_nodes.bench_pipeline import run_pipeline_bench
+            from .pipeline import run_pipeline_bench
         except ImportError:
             raise InputError(
                 "the pipeline benchmark needs the matching and render nodes, not in this version"

@@ -48,6 +48,9 @@ def run_editor_bench(repeats: int = 3) -> dict:
             w.evaluate_now()
             if w.wait_for_evaluation(1800) != "ok":
                 raise RuntimeError("wind_demo did not evaluate in the editor")
+            failed = sorted(nid for nid, (state, *_rest) in w.states.items() if state != "ok")
+            if failed:
+                raise RuntimeError(f"wind_demo did not evaluate in the editor: {failed} not ok")
             w.frame_viewer.slider.setValue(VIEWED_FRAME)
             firsts, wholes = [], []
             marks: dict[str, float] = {}
@@ -65,8 +68,9 @@ def run_editor_bench(repeats: int = 3) -> dict:
                 w.frames_shown.disconnect(loop.quit)
                 app.processEvents()  # the repaint of the viewer
                 firsts.append(marks.get("shown", time.perf_counter()) - t0)
-                if w.wait_for_evaluation(1800) != "ok":
-                    raise RuntimeError("wind_demo did not re-evaluate in the editor")
+                status = w.wait_for_evaluation(1800)
+                if status != "ok":
+                    raise RuntimeError(f"wind_demo did not re-evaluate in the editor: {status}")
                 wholes.append(time.perf_counter() - t0)
         finally:
             w.worker.stop()

@@ -34,7 +34,7 @@ FIELD_COLOURS = {"centerline": QColor(255, 200, 60), "left": QColor(90, 170, 250
 
 def builtin_layout_file(name: str) -> Path | None:
     try:
-        from hairgraph_nodes.hair._layout import BUILTIN_LAYOUTS, LAYOUTS
+        from hairgraph_nodes.common.layouts import BUILTIN_LAYOUTS, LAYOUTS
     except ImportError:
         return None
     f = BUILTIN_LAYOUTS.get(name)

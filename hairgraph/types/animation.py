@@ -3,8 +3,8 @@
 This module owns the one pinhole camera model of the project: ``Camera``'s methods
 are the camera basis, the world -> pixel projection, the pixel -> world ray and the
 OpenGL pose that sketch loading, matching, deformation, the timeline, rendering,
-export and the editor all go through (``hairgraph_nodes.camera._pinhole`` keeps
-thin functional wrappers). Pure numpy, vectorised over any leading axes.
+export and the editor all go through (``hairgraph_nodes.common.cameras.make_camera``
+builds a checked one from user-typed fields). Pure numpy, vectorised over any leading axes.
 
 Camera conventions: a pinhole camera at ``position`` looking at ``target`` with ``up``
 roughly up (made orthogonal to the view direction); vertical field of view

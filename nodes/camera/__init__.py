@@ -1,2 +1,4 @@
-"""Cameras: key cameras (``camera.key``), the camera over a shot (``camera.track``) and the
-pinhole projection every later stage shares (``_pinhole``)."""
+"""Cameras: key cameras (``camera.key``) and the camera over a shot (``camera.track``)."""
+
+# node type camera.NAME is module NAME; the family's other modules are its helpers
+NODE_MODULES = ("key", "track")

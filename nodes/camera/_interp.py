@@ -12,8 +12,6 @@ import numpy as np
 from hairgraph.types import CameraTrack
 from hairgraph.types.sketch import KeyCameras
 
-from ._pinhole import basis
-
 
 def _slerp(a: np.ndarray, b: np.ndarray, t: np.ndarray) -> np.ndarray:
     """(3,) unit a, b, (T,) t -> (T, 3) unit vectors along the short great circle."""
@@ -41,7 +39,7 @@ def interpolate_track(keys: KeyCameras, frames: int, fps: float) -> CameraTrack:
     pos = np.stack([np.asarray(c.position, np.float64) for c in keys.cameras])
     tgt = np.stack([np.asarray(c.target, np.float64) for c in keys.cameras])
     fov = np.array([c.fov_deg for c in keys.cameras], np.float64)
-    ups = np.stack([basis(c)[1] * -1.0 for c in keys.cameras])  # orthonormal "up" = -down
+    ups = np.stack([c.basis()[1] * -1.0 for c in keys.cameras])  # orthonormal "up" = -down
 
     positions = np.stack([np.interp(t, kf, pos[:, i]) for i in range(3)], axis=1)
     targets = np.stack([np.interp(t, kf, tgt[:, i]) for i in range(3)], axis=1)

@@ -16,7 +16,7 @@ from hairgraph import In, NodeInputError, Out, Param, node
 from hairgraph.types import Camera
 from hairgraph.types.sketch import KeyCameras
 
-from ._pinhole import CameraError, make_camera
+from ..common.cameras import CameraError, make_camera
 
 
 @node("camera.key", version=1, category="Camera")

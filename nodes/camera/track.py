@@ -11,10 +11,10 @@ from __future__ import annotations
 
 from hairgraph import In, NodeInputError, Out, Param, node
 from hairgraph.types import CameraTrack
+from hairgraph.types.animation import CameraError
 from hairgraph.types.sketch import KeyCameras
 
 from ._interp import interpolate_track
-from ._pinhole import CameraError, basis
 
 
 @node("camera.track", version=1, category="Camera")
@@ -37,7 +37,7 @@ class CameraTrackNode:
             if not 0 <= f < frames:
                 raise NodeInputError(f"keys: key camera at frame {f} lies outside the shot's frames 0..{frames - 1}")
             try:
-                basis(cam, where=f"key camera at frame {f}")
+                cam.basis(where=f"key camera at frame {f}")
             except CameraError as e:
                 raise NodeInputError(str(e)) from None
         sizes = {(c.width, c.height) for c in keys.cameras}

@@ -23,9 +23,8 @@ import numpy as np
 from hairgraph.types import Camera, Colliders
 from hairgraph.types.sketch import segment_angles, wrap_angle
 
-from ..camera._pinhole import basis, focal_pixels, project
+from ..common.arc_length import resample_equal_arc
 from ..common.colliders import push_onto_sphere
-from ..match._project import resample_equal_arc
 
 OCCLUSION_SAMPLES = 24
 OCCLUDED_DEPTH = 5e-4  # m: a sight line this far inside the head is blocked
@@ -34,8 +33,8 @@ NEAR_POINT_GAP = 0.01  # m: the sight line's last centimetre is the lock's own n
 
 def pixel_rays(uv: np.ndarray, cam: Camera) -> np.ndarray:
     """(..., 2) pixels -> (..., 3) float64 unit world directions from the camera centre."""
-    b = basis(cam)
-    f = focal_pixels(cam)
+    b = cam.basis()
+    f = cam.focal_pixels()
     x = (np.asarray(uv, np.float64)[..., 0] - 0.5 * cam.width) / f
     y = (np.asarray(uv, np.float64)[..., 1] - 0.5 * cam.height) / f
     d = b[2] + x[..., None] * b[0] + y[..., None] * b[1]
@@ -185,11 +184,11 @@ def build_along_rays(
     # Eq. 1 compares shapes at equal image arc length, so which link lands where along
     # the stroke is free: see plan_advances; each segment then takes its planned share of
     # what is left of the stroke, or as much of it as it can reach.
-    own_uv, depth = project(points, cam)
+    own_uv, depth = cam.project(points)
     own = np.maximum(np.linalg.norm(np.diff(own_uv, axis=1), axis=-1), 1e-9)  # (B, L)
     poly = target_uv[:, :1] + alpha[:, None, None] * (target_uv - target_uv[:, :1])
     total = np.linalg.norm(np.diff(poly, axis=1), axis=-1).sum(1)
-    plan = plan_advances(own, length, 0.5 * (depth[:, 1:] + depth[:, :-1]), focal_pixels(cam), total)
+    plan = plan_advances(own, length, 0.5 * (depth[:, 1:] + depth[:, :-1]), cam.focal_pixels(), total)
     plan_left = np.cumsum(plan[:, ::-1], axis=1)[:, ::-1]
     sigma = np.zeros(B)
     out = np.empty_like(points)
@@ -351,7 +350,7 @@ def polish(points: np.ndarray, target_uv: np.ndarray, cam: Camera, frame: HeadFr
 
     def residual_rows(x):  # (B, 4L): the fit (2L), angles (L) and clearance violations (L), per lock
         q = pose(x)
-        uv, _ = project(q, cam)
+        uv, _ = cam.project(q)
         eq = resample_equal_arc(uv)
         fit = (eq - target_uv)[:, 1:].reshape(B, 2 * L)
         # Eq. 1 itself: angle misfits (a hundredth of a radian weighs as a pixel)

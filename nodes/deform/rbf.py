@@ -25,9 +25,8 @@ from hairgraph import In, NodeInputError, Out, Param, node
 from hairgraph.types import MotionDB
 from hairgraph.types.sketch import DeformedUnits, MatchResult, Sketches, segment_angles, wrap_angle
 
-from ..camera._pinhole import project
+from ..common.arc_length import resample_equal_arc
 from ..common.colliders import keep_poses_outside, pose_clearance
-from ..match._project import resample_equal_arc
 from ._fit import HeadFrame, apply_segment_rotations, fit_to_stroke, segment_rotations
 from ._rbf import rbf_correction
 
@@ -53,7 +52,7 @@ def reattach(points: np.ndarray, boundary: np.ndarray, own: np.ndarray, shot: np
 def eq1_angles(points: np.ndarray, cam) -> np.ndarray:
     """(..., P, 3) world centerlines -> (..., P-1) float64 segment angles in Eq. 1's
     measure: the projection resampled at equal image arc length."""
-    uv, _ = project(points, cam)
+    uv, _ = cam.project(points)
     return segment_angles(resample_equal_arc(uv))
 
 
@@ -90,7 +89,7 @@ def deform_key(db: MotionDB, sketch, seq, frm, sketched, r: float, smoothing: fl
         offsets[ks] = corr
         theta = a_eq + corr
         spacing = np.linalg.norm(np.diff(stroke, axis=1), axis=-1)  # (B, L) px
-        root_uv, _ = project(key_pts[:, 0], cam)
+        root_uv, _ = cam.project(key_pts[:, 0])
         seg = spacing[..., None] * np.stack([np.cos(theta), np.sin(theta)], axis=-1)
         target = np.concatenate([root_uv[:, None], root_uv[:, None] + np.cumsum(seg, axis=1)], axis=1)
         frame = HeadFrame(shot_head[fkey], colliders)

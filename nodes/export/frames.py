@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import io
+import os
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
@@ -36,18 +38,23 @@ class ExportFrames:
     files = Out(list, doc="the files written, relative to --out")
 
     def compute(self, frames: Frames, *, pattern: str, first_number: int, ctx) -> dict:
-        wanted = ctx.shot_frames(frames.n_frames)
+        wanted = ctx.shot_frames(frames.n_frames).tolist()
+        shown = [int(frames.frame_image[t]) for t in wanted]
+        missing = [t for t, i in zip(wanted, shown) if i < 0]
+        if missing:
+            raise NodeInputError(f"frames: frame {missing[0]} was not rendered")
         names = []
-        encoded: dict[int, bytes] = {}
-        for j, t in enumerate(wanted.tolist()):
-            name = numbered(pattern, first_number + t)
-            ctx.progress(j / max(len(wanted), 1), name)
-            i = int(frames.frame_image[t])
-            if i < 0:
-                raise NodeInputError(f"frames: frame {t} was not rendered")
-            if i not in encoded:
-                encoded = {i: png_bytes(frames.images[i])}  # held frames repeat the last image
-            write_bytes(ctx.output_path(name), encoded[i])
-            names.append(name)
+        # zlib lets go of the GIL: the drawings are encoded on every core while the files
+        # are written in order; each drawing once, its held frames reuse the bytes.
+        pool = ThreadPoolExecutor(max_workers=max(1, min(4, os.cpu_count() or 1)))
+        try:
+            encoded = {i: pool.submit(png_bytes, frames.images[i]) for i in dict.fromkeys(shown)}
+            for j, (t, i) in enumerate(zip(wanted, shown)):
+                name = numbered(pattern, first_number + t)
+                ctx.progress(j / max(len(wanted), 1), name)
+                write_bytes(ctx.output_path(name), encoded[i].result())
+                names.append(name)
+        finally:
+            pool.shutdown(wait=True, cancel_futures=True)
         ctx.progress(1.0)
         return {"files": names}

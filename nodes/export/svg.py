@@ -17,8 +17,8 @@ import numpy as np
 from hairgraph import In, NodeInputError, Out, Param, node
 from hairgraph.types import Animation, Camera, HeadMesh
 from hairgraph.types.animation import CameraError
-from hairgraph_nodes.render._toon import Z_NEAR
 
+from ..common.clip_planes import Z_NEAR
 from ._atomic import numbered, write_bytes
 
 

@@ -16,8 +16,8 @@ import numpy as np
 
 from hairgraph import In, NodeInputError, Out, Param, node
 from hairgraph.types import Animation, HeadMesh
-from hairgraph_nodes.render._thickness import lock_frames
 
+from ..common.lock_frames import lock_frames
 from ._atomic import atomic_path
 
 USD_SUFFIXES = (".usd", ".usda", ".usdc")

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+from concurrent.futures import ThreadPoolExecutor
+from contextlib import ExitStack
+
 import numpy as np
 
 from hairgraph import In, NodeInputError, Out, Param, node
@@ -126,16 +129,21 @@ class ExportVideo:
             raise NodeInputError(f"frames: frame {missing[0]} was not rendered")
         shot_frames = None if ctx.frames is None else wanted
         rate = float(fps) or float(frames.fps) or 24.0
-        written = []
+        jobs = []
         if write_mp4:
-            ctx.progress(0.0, mp4)
-            with atomic_path(ctx.output_path(mp4)) as tmp:
-                encode_mp4(tmp, frames, rate, quality, shot_frames)
-            written.append(mp4)
+            jobs.append((mp4, lambda tmp: encode_mp4(tmp, frames, rate, quality, shot_frames)))
         if write_gif:
-            ctx.progress(0.6, gif)
-            with atomic_path(ctx.output_path(gif)) as tmp:
-                encode_gif(tmp, frames, rate, gif_width, shot_frames)
-            written.append(gif)
+            jobs.append((gif, lambda tmp: encode_gif(tmp, frames, rate, gif_width, shot_frames)))
+        ctx.progress(0.0, " and ".join(name for name, _ in jobs))
+
+        # The MP4 (ffmpeg, a process of its own) and the GIF (Pillow's C code, which lets go
+        # of the GIL) are encoded at the same time, each into its temporary file; both are
+        # renamed into place only when both are whole (a failure leaves neither).
+        with ExitStack() as files:
+            temps = [files.enter_context(atomic_path(ctx.output_path(name))) for name, _ in jobs]
+            with ThreadPoolExecutor(max_workers=max(1, len(jobs))) as pool:
+                futures = [pool.submit(encode, tmp) for (_, encode), tmp in zip(jobs, temps)]
+                for future in futures:
+                    future.result()
         ctx.progress(1.0)
-        return {"files": written}
+        return {"files": [name for name, _ in jobs]}

@@ -1,7 +1,7 @@
 """Hair curves from OBJ polylines (``l`` elements).
 
 This module owns reading the polylines of a Wavefront OBJ file into ``CurveSpec`` (see
-``_layout``). The file is taken as head space already: metres, +y up (what Blender's
+``common.layouts``). The file is taken as head space already: metres, +y up (what Blender's
 and Houdini's OBJ exporters write by default). Each ``l`` element is one curve; as
 Blender writes a curve's polyline as one two-vertex ``l`` per edge, an ``l`` that starts
 at the vertex the previous one (in the same object) ended on continues that curve.
@@ -18,7 +18,7 @@ import numpy as np
 
 from hairgraph import NodeInputError
 
-from ._layout import DEFAULT_THICKNESS, CurveSpec, drop_repeats, subdivide_polyline, unique_id
+from ..common.layouts import DEFAULT_THICKNESS, CurveSpec, drop_repeats, subdivide_polyline, unique_id
 
 
 def read_obj_curves(text: str, label: str, default_thickness: float = DEFAULT_THICKNESS) -> list[CurveSpec]:

@@ -1,7 +1,7 @@
 """Hair curves from USD: every ``BasisCurves`` prim of a stage (``.usd``, ``.usda``, ``.usdc``).
 
 This module owns reading the curves Blender's and Houdini's USD exporters write for hair
-into head space ``CurveSpec`` (see ``_layout``): every curve of every ``BasisCurves``
+into head space ``CurveSpec`` (see ``common.layouts``): every curve of every ``BasisCurves``
 prim is one lock, its id the prim's name (suffixed ``_<index>`` when the prim holds
 several curves, ``_2``, ``_3``... when a name repeats), its group the parent prim's name
 ("hair" at the stage's top). Points are moved by the prim's world transform, then to
@@ -31,8 +31,8 @@ import numpy as np
 
 from hairgraph import NodeInputError
 
+from ..common.layouts import DEFAULT_THICKNESS, CurveSpec, drop_repeats, subdivide_polyline, unique_id
 from ..mesh.load_head import UP_ROTATIONS
-from ._layout import DEFAULT_THICKNESS, CurveSpec, drop_repeats, subdivide_polyline, unique_id
 
 USD_EXTENSIONS = (".usd", ".usda", ".usdc")
 SAMPLES_PER_SEGMENT = 8

@@ -40,9 +40,9 @@ import numpy as np
 from hairgraph.types import Colliders
 
 from ..common.colliders import keep_outside, pose_clearance
-from ..mesh._surface import closest_points, smooth_normals_at
+from ..common.layouts import LockSpec
+from ..common.surface_queries import closest_points, smooth_normals_at
 from ._catmull_rom import arc_length_table, catmull_rom_dense, sample_at_fraction
-from ._layout import LockSpec
 
 RESAMPLE_STEP = 0.004  # m between resampled centerline points
 ICP_ROUNDS = 30

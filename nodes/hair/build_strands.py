@@ -1,7 +1,7 @@
 """The ``hair.build_strands`` node: the paper's sparse hair model from a lock layout.
 
 This module owns turning the animator's layout (control points per lock: an hglayout
-JSON file, see ``_layout``, or hair curves from another tool, USD ``BasisCurves`` or OBJ
+JSON file, see ``common.layouts``, or hair curves from another tool, USD ``BasisCurves`` or OBJ
 polylines, see ``_layout_usd`` and ``_layout_obj``; a layout made for another head is
 retargeted by ``fit_to_head``, see ``_retarget``) into the ``HairModel`` every later
 stage reads: each centerline is a centripetal Catmull-Rom spline cut into L rigid
@@ -27,9 +27,9 @@ from hairgraph import In, NodeInputError, Out, Param, node
 from hairgraph.types import Colliders, HairModel, HeadMesh
 
 from ..common.colliders import DEFAULT_CELL, build_colliders, clearance
-from ..mesh._surface import closest_points, smooth_normals_at
+from ..common.layouts import BUILTIN_LAYOUTS, LAYOUTS, LockSpec, head_note, locks_from_curves, parse_layout
+from ..common.surface_queries import closest_points, smooth_normals_at
 from ._catmull_rom import arc_length_table, catmull_rom_dense, sample_at_fraction
-from ._layout import BUILTIN_LAYOUTS, LAYOUTS, LockSpec, head_note, locks_from_curves, parse_layout
 from ._layout_obj import read_obj_curves
 from ._layout_usd import USD_EXTENSIONS, read_usd_curves
 from ._retarget import retarget
@@ -53,7 +53,7 @@ def load_layout(path: str, ctx, vertices: np.ndarray, faces: np.ndarray) -> tupl
     """The locks of the layout named by ``path``, its label and its ``head`` note.
 
     ``.usd`` / ``.usda`` / ``.usdc``: USD BasisCurves (``_layout_usd``); ``.obj``: OBJ
-    polylines (``_layout_obj``); anything else: hglayout JSON (``_layout``). Imported
+    polylines (``_layout_obj``); anything else: hglayout JSON (``common.layouts``). Imported
     curves get their boundary lines on this head (vertices (V, 3) float64, faces (T, 3)
     int64), see ``locks_from_curves``.
     """

@@ -108,7 +108,7 @@ def search(codes, exact_angles, locks, sketch_angles, th):
 def exact_angles_from_uv(uv: np.ndarray):
     """An ``exact_angles`` callable over one key's uv (S, F, K, L+1, 2) float32: the
     candidates' segment angles after resampling at equal image arc length."""
-    from ._project import resample_equal_arc
+    from ..common.arc_length import resample_equal_arc
 
     S, F, K, P, _ = uv.shape
     flat = uv.reshape(S * F, K, P, 2)
@@ -124,7 +124,7 @@ def search_loop_reference(uv: np.ndarray, locks, sketch_angles, th):
     and test reference). Same result convention as ``search``."""
     S, F = uv.shape[:2]
     best = (None, np.inf, False)
-    from ._project import resample_equal_arc
+    from ..common.arc_length import resample_equal_arc
 
     for s in range(S):
         ang = segment_angles(resample_equal_arc(uv[s][:, locks].astype(np.float64)))  # (F, J, L)

@@ -10,28 +10,9 @@ import numpy as np
 from hairgraph.types import Camera
 from hairgraph.types.sketch import angle_codes
 
-from ..camera._pinhole import basis, focal_pixels
+from ..common.arc_length import resample_equal_arc
 
 CHUNK_POINTS = 1 << 21  # points projected per chunk
-
-
-def resample_equal_arc(uv: np.ndarray) -> np.ndarray:
-    """(..., P, 2) float polylines -> (..., P, 2) the same polylines resampled at P points of
-    equal image arc length (as sketch.load resamples strokes), so a projected lock and a
-    stroke are compared at the same arc-length positions even where perspective makes the
-    projected links unequal."""
-    P = uv.shape[-2]
-    seg = np.sqrt(((uv[..., 1:, :] - uv[..., :-1, :]) ** 2).sum(-1))  # (..., P-1)
-    cum = np.concatenate([np.zeros(seg.shape[:-1] + (1,), seg.dtype), np.cumsum(seg, -1)], -1)  # (..., P)
-    t = cum[..., -1:] * (np.arange(P, dtype=seg.dtype) / (P - 1))  # (..., P) targets
-    i = (cum[..., None, :] <= t[..., :, None]).sum(-1) - 1  # segment containing each target
-    i = np.clip(i, 0, P - 2)
-    c0 = np.take_along_axis(cum, i, -1)
-    sl = np.take_along_axis(seg, i, -1)
-    w = np.where(sl > 0, (t - c0) / np.where(sl > 0, sl, 1), 0.0)[..., None]
-    a = np.take_along_axis(uv, i[..., None], -2)
-    b = np.take_along_axis(uv, (i + 1)[..., None], -2)
-    return (1 - w) * a + w * b
 
 
 def project_database(points: np.ndarray, cam: Camera, progress=None) -> tuple[np.ndarray, np.ndarray, int]:
@@ -43,9 +24,9 @@ def project_database(points: np.ndarray, cam: Camera, progress=None) -> tuple[np
     """
     S, F, K, P, _ = points.shape
     L = P - 1
-    b = basis(cam).astype(np.float32)
+    b = cam.basis().astype(np.float32)
     pos = np.asarray(cam.position, np.float32)
-    f = np.float32(focal_pixels(cam))
+    f = np.float32(cam.focal_pixels())
     cx, cy = np.float32(0.5 * cam.width), np.float32(0.5 * cam.height)
     uv = np.empty((S, F, K, P, 2), np.float32)
     codes = np.empty((K, L, S * F), np.uint16)

@@ -12,9 +12,9 @@ import numpy as np
 
 from hairgraph import In, NodeInputError, Out, node
 from hairgraph.types import MotionDB
+from hairgraph.types.animation import CameraError
 from hairgraph.types.sketch import Projection, Sketches
 
-from ..camera._pinhole import CameraError, basis
 from ._project import project_database
 
 
@@ -44,7 +44,7 @@ class MatchProject:
         behind = np.zeros(M, np.int64)
         for m, sk in enumerate(sketches.sketches):
             try:
-                basis(sk.camera, where=f"sketch {sk.source} camera")
+                sk.camera.basis(where=f"sketch {sk.source} camera")
             except CameraError as e:
                 raise NodeInputError(str(e)) from None
             uv[m], codes[m], behind[m] = project_database(

@@ -27,7 +27,7 @@ from hairgraph.types import HeadMesh
 
 ASSETS = Path(__file__).resolve().parent / "assets"
 BUILTIN_HEADS = {"builtin:head": "head.ply", "builtin:head2": "head2.ply"}
-# The painted face of each built-in head (see _face_texture.py), indexed by builtin_uv().
+# The painted face of each built-in head (tools/make_builtin_heads.py), indexed by _builtin_uv.builtin_uv().
 BUILTIN_TEXTURES = {"builtin:head": "head_face.png", "builtin:head2": "head2_face.png"}
 EXTENSIONS = (".obj", ".ply", ".glb", ".gltf", ".stl", ".off")
 UNITS = {"m": 1.0, "cm": 0.01, "mm": 0.001, "in": 0.0254}
@@ -373,7 +373,7 @@ def builtin_head_part(name: str) -> tuple[np.ndarray, np.ndarray]:
     """
     import trimesh
 
-    from ._face_texture import head_part
+    from ._builtin_uv import head_part
 
     mesh = trimesh.load(str(ASSETS / BUILTIN_HEADS[name]), force="mesh", process=False)
     v, f = np.asarray(mesh.vertices, dtype=np.float64), np.asarray(mesh.faces, dtype=np.int64)
@@ -480,7 +480,7 @@ class LoadHead:
         r = _read_head(file, label)
         v, f = r["vertices"], r["faces"]
         if path in BUILTIN_HEADS:
-            from ._face_texture import builtin_uv
+            from ._builtin_uv import builtin_uv
 
             tex = _builtin_texture(path)
             if tex is not None:

@@ -34,11 +34,12 @@ import numpy as np
 
 from hairgraph.types import Camera
 
+from ..common.clip_planes import Z_FAR, Z_NEAR
+
 MAX_OBJECTS = 255  # ids fit in one 8-bit channel: background, head, up to 252 locks, scalp
 HEAD_ID = 1
 FIRST_LOCK_ID = 2
 SCALP_ID = MAX_OBJECTS  # the head's hair-covered part, painted in the hair's tones
-Z_NEAR, Z_FAR = 0.01, 100.0
 
 # Tone slots of the palette: lit, shadow, deep shadow, highlight.
 LIT, SHADOW, DEEP, HIGHLIGHT = range(4)

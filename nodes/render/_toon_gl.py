@@ -32,7 +32,8 @@ import numpy as np
 
 from hairgraph.types import Camera
 
-from ._toon import Z_FAR, Z_NEAR, ToonStyle, head_tone_factors, line_radii, lock_tangents, window
+from ..common.clip_planes import Z_FAR, Z_NEAR
+from ._toon import ToonStyle, head_tone_factors, line_radii, lock_tangents, window
 
 _SHADERS = Path(__file__).parent
 _EGL_PLATFORM_SURFACELESS_MESA = 0x31DD

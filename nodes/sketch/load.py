@@ -27,8 +27,8 @@ from hairgraph import In, NodeInputError, Out, Param, node
 from hairgraph.types import HairModel
 from hairgraph.types.sketch import KeyCameras, Sketch, Sketches
 
-from ..camera._pinhole import CameraError, make_camera
-from ._resample import resample_polyline
+from ..common.arc_length import resample_polyline
+from ..common.cameras import CameraError, make_camera
 from ._svg import SvgError, read_svg
 
 MAX_FILE_BYTES = 32 * 1024 * 1024

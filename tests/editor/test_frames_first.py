@@ -5,19 +5,17 @@ being rendered (never another frame's image)."""
 
 from __future__ import annotations
 
-import json
-
 import numpy as np
 
 from tests.conftest import ROOT
+from tests.support.small_graphs import shrink
 
 WIND = ROOT / "graphs" / "wind_demo.hgraph"
 
 
 def _small_wind_demo(w):
     assert w.open_file(WIND, confirm=False, offer_recovery=False)
-    for ref, value in json.loads(WIND.read_text())["ui"]["test_overrides"].items():
-        w.graph.set(ref, value)
+    shrink(w.graph, WIND)
 
 
 def test_the_viewed_frame_is_shown_before_the_others(make_window, qtbot):
@@ -32,7 +30,7 @@ def test_the_viewed_frame_is_shown_before_the_others(make_window, qtbot):
     w.graph.set("transition.c", 0.37)
     with qtbot.waitSignal(w.frames_shown, timeout=600_000):
         w.evaluate_now()
-    (frames, partial), = shown
+    ((frames, partial),) = shown
     assert frames == (30,)
     assert partial.rendered().tolist() == [30]  # nothing else drawn yet
     assert w.frame_viewer.has_frame(30) and w.frame_viewer.image.image is not None

@@ -19,6 +19,7 @@ from hairgraph.types import Camera
 from hairgraph.types.render import Frames
 from hairgraph.types.sketch import Sketch, Sketches
 from tests.conftest import ROOT
+from tests.support.small_graphs import shrink
 
 GRAPHS = sorted((ROOT / "graphs").glob("*.hgraph"))
 
@@ -142,8 +143,7 @@ def test_no_qt_warnings_opening_showing_and_evaluating_a_shipped_graph(make_wind
         path = ROOT / "graphs" / "wind_demo.hgraph"
         w.auto_eval = False
         _open(w, path)
-        for k, v in w.graph.ui["test_overrides"].items():  # the suite's small settings
-            w.graph.set(k, v)
+        shrink(w.graph, path)  # the suite's small settings
         for dock in [w.d_params, *w.viewer_docks]:
             dock.show()
         w.scene.select_nodes(["toon"])

@@ -118,7 +118,7 @@ def sketch_fit(animation, sketches, cameras=None) -> dict:
     camera, lock_index each); cameras: optional, one ``Camera`` per sketch (default:
     each sketch's own camera).
     At each sketch's key frame, each sketched lock's centerline (L+1 world points) is
-    projected with the camera (``_pinhole.project``), resampled to the sketch's point
+    projected with the camera (``Camera.project``), resampled to the sketch's point
     count at equal image arc length, and compared with the sketch's points.
 
     returns: {"rows": [{"key_frame", "lock", "px", "px_root", "eq1", "behind"}],
@@ -127,8 +127,6 @@ def sketch_fit(animation, sketches, cameras=None) -> dict:
               stroke translated so its first point sits on the projected root, eq1 the
               Eq. 1 error (rad) and behind the projected points behind the camera.
     """
-    from hairgraph_nodes.camera._pinhole import project
-
     rows = []
     pts = np.asarray(animation.points, dtype=np.float64)
     for m, sk in enumerate(sketches.sketches):
@@ -136,7 +134,7 @@ def sketch_fit(animation, sketches, cameras=None) -> dict:
         f = int(sk.frame)
         for j, k in enumerate(np.asarray(sk.lock_index).tolist()):
             target = np.asarray(sk.points[j], dtype=np.float64)
-            uv, depth = project(pts[f, k], cam)
+            uv, depth = cam.project(pts[f, k])
             proj = resample_equal_arc(uv, len(target))
             aligned = target - target[0] + proj[0]
             rows.append(

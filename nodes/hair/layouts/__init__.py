@@ -1,1 +1,1 @@
-"""The built-in lock layouts (hglayout JSON), made by ``_make_layouts``; a package so installs ship them."""
+"""The built-in lock layouts (hglayout JSON), made by ``tools/make_layouts.py``; a package so installs ship them."""

@@ -1,1 +1,2 @@
-"""The built-in heads: meshes (PLY) and painted faces (PNG), made by ``_make_builtin_heads``; a package so installs ship them."""
+"""The built-in heads: meshes (PLY) and painted faces (PNG), made by ``tools/make_builtin_heads.py``;
+a package so installs ship them."""

@@ -1,0 +1,231 @@
+"""``hairgraph bench pipeline``: the sketch-to-animation stage against its figures.
+
+Measures (medians over repeats) matching one key frame by paper Eq. 1 against a
+synthetic database of 10,000 units x 5 frames x 32 locks x 16 segments, every lock
+sketched and matched on its own, against the straightforward peer (a Python loop over
+units, numpy inside each unit) with the same answers checked; projecting that database
+into the key camera; and the ``graphs/wind_demo.hgraph`` graph (120 frames): its cold
+run, its unchanged re-run (served from the in-memory cache) and its re-run after
+changing ``timeline.transition``'s c, which must recompute only the transition and what
+follows it (the nodes recomputed are reported). The paper's figure to beat: a 120-frame
+animation in 5 minutes.
+"""
+
+from __future__ import annotations
+
+import statistics
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+PAPER_SECONDS_120_FRAMES = 300.0
+S, F, K, L = 10_000, 5, 32, 16
+NOISE_PX = 0.5  # sketch noise of the match benchmark, pixels
+
+
+def _entry(seconds: float, amount: float, unit: str, repeats: int) -> dict:
+    return {
+        "seconds": seconds,
+        "rate": amount / seconds if seconds > 0 else float("inf"),
+        "unit": unit,
+        "repeats": repeats,
+    }
+
+
+def _median(fn, repeats):
+    times, out = [], None
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        out = fn()
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times), out
+
+
+def _peer_per_lock(uv, locks, sketch_angles, th):
+    """Per-unit Python loop: Eq. 1 for every lock of one unit at a time."""
+    from hairgraph.types.sketch import segment_angles
+    from hairgraph_nodes.common.arc_length import resample_equal_arc
+    from hairgraph_nodes.match._eq1 import eq1
+
+    J = len(locks)
+    best_e = np.full(J, np.inf)
+    best_n = np.zeros(J, np.int64)
+    best_ok = np.zeros(J, bool)
+    for s in range(uv.shape[0]):
+        ang = segment_angles(resample_equal_arc(uv[s][:, locks].astype(np.float64)))  # (F, J, L)
+        err, ok = eq1(sketch_angles[None], ang, th)  # (F, J)
+        for f in range(uv.shape[1]):
+            better = (ok[f] & ~best_ok) | ((ok[f] == best_ok) & (err[f] < best_e))
+            best_e = np.where(better, err[f], best_e)
+            best_ok = np.where(better, ok[f], best_ok)
+            best_n = np.where(better, s * uv.shape[1] + f, best_n)
+    return best_n, best_e, best_ok
+
+
+def bench_match(repeats: int) -> tuple[dict, dict, dict]:
+    from hairgraph.types.sketch import segment_angles
+    from hairgraph_nodes.common.cameras import make_camera
+    from hairgraph_nodes.match._eq1 import exact_angles_from_uv, search
+    from hairgraph_nodes.match._project import project_database
+    from hairgraph_nodes.match._synthetic import synthetic_points
+
+    pts = synthetic_points(S, F, K, L, seed=7)
+    cam = make_camera([0.0, 0.02, 0.8], [0.0, -0.01, 0.0], [0.0, 1.0, 0.0], 30.0, 1280, 720)
+    t_proj, (uv, codes, _) = _median(lambda: project_database(pts, cam), max(1, repeats))
+    # the sketch: a known unit's frame, seen through the camera, with 2 px of noise
+    rng = np.random.default_rng(1)
+    truth = 4321
+    s_uv, _ = cam.project(pts[truth // F, truth % F].astype(np.float64))
+    s_uv[:, 1:] += rng.normal(0.0, NOISE_PX, s_uv[:, 1:].shape)
+    ang = segment_angles(s_uv)  # (K, L)
+    locks = np.arange(K)
+    th = 0.6
+    exact = exact_angles_from_uv(uv)
+
+    def fast():
+        return [search(codes, exact, locks[j : j + 1], ang[j : j + 1], th) for j in range(K)]
+
+    t_fast, res = _median(fast, max(3, repeats))
+    t_peer, peer = _median(lambda: _peer_per_lock(uv, locks, ang, th), 1)
+    agree = all(int(res[j][0]) == int(peer[0][j]) and abs(res[j][1] - peer[1][j]) < 1e-9 for j in range(K))
+    results = {
+        "match_key_frame": _entry(t_fast, S * F * K, "lock-candidates/s", max(3, repeats)),
+        "match_key_frame_loop_peer": _entry(t_peer, S * F * K, "lock-candidates/s", 1),
+        "project_key_frame": _entry(t_proj, S * F * K * (L + 1), "points/s", max(1, repeats)),
+    }
+    ratios = {
+        "match_key_frame_loop_peer/match_key_frame": t_peer / t_fast,
+        "match_target_50ms/match_key_frame": 0.050 / t_fast,
+    }
+    info = {
+        "database": f"{S} units x {F} frames x {K} locks x {L} segments (synthetic)",
+        "agreement_with_peer": bool(agree),
+        "sketch_noise_px": NOISE_PX,
+        "noise_free_sketch_retrieves_source_frame_locks": int(
+            sum(
+                search(
+                    codes,
+                    exact,
+                    locks[j : j + 1],
+                    segment_angles(cam.project(pts[truth // F, truth % F])[0])[j : j + 1],
+                    th,
+                )[0]
+                == truth
+                for j in range(K)
+            )
+        ),
+    }
+    return results, ratios, info
+
+
+FRAME_RANGE = "10-19"
+
+
+def _render_seconds(graph, res) -> float:
+    """Seconds of the frame-aware nodes (meshes, drawings, exported frames) in a run."""
+    return sum(st.seconds for nid, st in res.stats.items() if graph.nodes[nid].type.frame_aware)
+
+
+def bench_graph(repeats: int) -> tuple[dict, dict, dict]:
+    """wind_demo (graphs/, beside the package in a checkout): cold (memory cache only),
+    unchanged, after changing c, a cold run of ``--frames 10-19`` (its render against the
+    whole shot's), and the bytes a cold run writes to an empty disk cache."""
+    import hairgraph
+    from hairgraph.cache import DiskCache
+    from hairgraph.evaluate import Evaluator
+
+    path = Path(__file__).resolve().parents[2] / "graphs" / "wind_demo.hgraph"
+    if not path.exists():
+        raise RuntimeError(f"{path} is not here: the pipeline benchmark runs in a checkout of hairgraph")
+    colds, recache, rechange, part_runs, renders, part_renders = [], [], [], [], [], []
+    recomputed = []
+    frames = None
+    out = tempfile.TemporaryDirectory(prefix="hairgraph-bench-")
+    for _ in range(repeats):
+        g = hairgraph.load(path)
+        ev = Evaluator(g, out_dir=out.name)  # memory cache only: a cold start, with rendering and video
+        t0 = time.perf_counter()
+        r = ev.evaluate()
+        colds.append(time.perf_counter() - t0)
+        if r.errors:
+            raise RuntimeError(f"wind_demo failed: {r.errors}")
+        renders.append(_render_seconds(g, r))
+        frames = r.outputs["transition"]["animation"].n_frames
+        t0 = time.perf_counter()
+        ev.evaluate()
+        recache.append(time.perf_counter() - t0)
+        g.set("transition.c", float(g.get("transition.c")) * 0.5)
+        t0 = time.perf_counter()
+        r = ev.evaluate()
+        rechange.append(time.perf_counter() - t0)
+        recomputed = sorted(nid for nid, st in r.stats.items() if st.cached is None)
+
+        g = hairgraph.load(path)
+        ev = Evaluator(g, out_dir=out.name)  # cold again: nothing of the whole run to reuse
+        t0 = time.perf_counter()
+        r = ev.evaluate(frames=FRAME_RANGE)
+        part_runs.append(time.perf_counter() - t0)
+        if r.errors:
+            raise RuntimeError(f"wind_demo --frames {FRAME_RANGE} failed: {r.errors}")
+        part_renders.append(_render_seconds(g, r))
+    with tempfile.TemporaryDirectory(prefix="hairgraph-bench-cache-") as cache_dir:
+        disk = DiskCache(cache_dir)
+        r = Evaluator(hairgraph.load(path), out_dir=out.name, disk=disk).evaluate()
+        cache_bytes = disk.written_bytes
+    out.cleanup()
+    med = statistics.median
+    cold, cache, change, part = (med(x) for x in (colds, recache, rechange, part_runs))
+    render, part_render = med(renders), med(part_renders)
+    n_part = len(range(10, 20))
+    results = {
+        "wind_demo_cold": _entry(cold, frames, "frames/s", repeats),
+        "wind_demo_rerun_cached": _entry(cache, frames, "frames/s", repeats),
+        "wind_demo_rerun_changed_c": _entry(change, frames, "frames/s", repeats),
+        "wind_demo_frames_10_19_cold": _entry(part, n_part, "frames/s", repeats),
+        "wind_demo_render_all_frames": _entry(render, frames, "frames/s", repeats),
+        "wind_demo_render_frames_10_19": _entry(part_render, n_part, "frames/s", repeats),
+    }
+    ratios = {
+        "paper_120_frames_5_min/wind_demo_cold": PAPER_SECONDS_120_FRAMES * (frames / 120.0) / cold,
+        "wind_demo_cold/wind_demo_rerun_changed_c": cold / change,
+        "wind_demo_rerun_changed_c/wind_demo_cold": change / cold,  # the issue's bound: <= 0.30
+        "wind_demo_cold/wind_demo_rerun_cached": cold / max(cache, 1e-9),
+        "render_frames_10_19/render_all_frames": part_render / render,  # the issue's bound: <= 0.25
+    }
+    info = {
+        "recomputed_after_changing_c": recomputed,
+        "frames": frames,
+        "cold_run_cache_bytes_written": cache_bytes,  # the issue's bound: <= 100 MB
+        "render_nodes": "the frame-aware nodes: render.thickness, render.toon and the exports",
+    }
+    return results, ratios, info
+
+
+def bench_render(repeats: int) -> tuple[dict, dict, dict]:
+    """render.toon's seconds per drawing at 1280x720 on a demo-like shot, a plain pyrender
+    FLAT render of the same meshes measured in the same run, and their ratio (the
+    issue's bound: 2.5); see hairgraph.bench.render."""
+    from .render import render_bench
+
+    return render_bench(repeats=repeats)
+
+
+def run_pipeline_bench(repeats: int = 3) -> dict:
+    """docs/CONTRACTS.md's benchmark object for ``hairgraph bench pipeline``."""
+    from . import machine_info
+
+    results, ratios, info = {}, {}, {}
+    for part in (bench_match, bench_render, bench_graph):
+        r, q, i = part(repeats)
+        results.update(r)
+        ratios.update(q)
+        info.update(i)
+    return {
+        "bench": "pipeline",
+        "machine": machine_info(),
+        "results": results,
+        "ratios": ratios,
+        "info": info,
+    }

@@ -1,0 +1,47 @@
+"""Arc-length resampling of 2D polylines, the one way strokes and projected locks are compared.
+
+This module owns how a drawn stroke (sketch.load: P drawn points, any spacing, duplicates
+allowed, to n+1 points at equal arc-length steps from root to tip) and a lock projected
+into a key camera (match.project, deform.rbf: vectorised over any leading axes) are
+resampled, so that matching and deformation measure segment angles at the same
+arc-length positions on both. Pure numpy.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def resample_polyline(points: np.ndarray, n_segments: int) -> np.ndarray:
+    """(P, 2) float polyline -> (n_segments+1, 2) float64 at equal arc length.
+
+    Raises ValueError for fewer than 2 distinct points.
+    """
+    p = np.asarray(points, dtype=np.float64)
+    seg = np.linalg.norm(np.diff(p, axis=0), axis=1)
+    keep = np.concatenate([[True], seg > 1e-9])
+    p = p[keep]
+    if len(p) < 2:
+        raise ValueError("fewer than 2 distinct points")
+    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(p, axis=0), axis=1))])
+    t = np.linspace(0.0, s[-1], n_segments + 1)
+    return np.stack([np.interp(t, s, p[:, 0]), np.interp(t, s, p[:, 1])], axis=1)
+
+
+def resample_equal_arc(uv: np.ndarray) -> np.ndarray:
+    """(..., P, 2) float polylines -> (..., P, 2) the same polylines resampled at P points of
+    equal image arc length (as sketch.load resamples strokes), so a projected lock and a
+    stroke are compared at the same arc-length positions even where perspective makes the
+    projected links unequal."""
+    P = uv.shape[-2]
+    seg = np.sqrt(((uv[..., 1:, :] - uv[..., :-1, :]) ** 2).sum(-1))  # (..., P-1)
+    cum = np.concatenate([np.zeros(seg.shape[:-1] + (1,), seg.dtype), np.cumsum(seg, -1)], -1)  # (..., P)
+    t = cum[..., -1:] * (np.arange(P, dtype=seg.dtype) / (P - 1))  # (..., P) targets
+    i = (cum[..., None, :] <= t[..., :, None]).sum(-1) - 1  # segment containing each target
+    i = np.clip(i, 0, P - 2)
+    c0 = np.take_along_axis(cum, i, -1)
+    sl = np.take_along_axis(seg, i, -1)
+    w = np.where(sl > 0, (t - c0) / np.where(sl > 0, sl, 1), 0.0)[..., None]
+    a = np.take_along_axis(uv, i[..., None], -2)
+    b = np.take_along_axis(uv, (i + 1)[..., None], -2)
+    return (1 - w) * a + w * b
