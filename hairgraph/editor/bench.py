@@ -48,7 +48,8 @@ def run_editor_bench(repeats: int = 3) -> dict:
             w.evaluate_now()
             if w.wait_for_evaluation(1800) != "ok":
                 raise RuntimeError("wind_demo did not evaluate in the editor")
-            failed = sorted(nid for nid, (state, *_rest) in w.states.items() if state != "ok")
+            shown = set(w.live.targets())  # exports write files: the editor does not run them
+            failed = sorted(nid for nid, (state, *_rest) in w.states.items() if nid in shown and state != "ok")
             if failed:
                 raise RuntimeError(f"wind_demo did not evaluate in the editor: {failed} not ok")
             w.frame_viewer.slider.setValue(VIEWED_FRAME)
