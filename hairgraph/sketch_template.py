@@ -13,7 +13,6 @@ library (``hairgraph_nodes``) is only reached through the graph's registry.
 from __future__ import annotations
 
 import base64
-import dataclasses
 import io
 import json
 from dataclasses import dataclass
@@ -127,29 +126,10 @@ def format_locks(rows: list[dict]) -> str:
     return "\n".join(lines)
 
 
-def _slice_animation(anim, t: int):
-    """The Animation reduced to its frame ``t`` (one frame, drawing 0)."""
-    cam = anim.camera
-    track = dataclasses.replace(
-        cam,
-        positions=cam.positions[t : t + 1],
-        targets=cam.targets[t : t + 1],
-        ups=cam.ups[t : t + 1],
-        fov_deg=cam.fov_deg[t : t + 1],
-    )
-    return dataclasses.replace(
-        anim,
-        points=anim.points[t : t + 1],
-        boundary=anim.boundary[t : t + 1],
-        head_pose=anim.head_pose[t : t + 1],
-        camera=track,
-        drawing=np.zeros(1, np.int32),
-    )
-
-
 def _render_frame(graph, ev, toon: str, frame: int, width: int, height: int) -> np.ndarray:
     """(height, width, 3) uint8: the toon node's drawing at ``frame``, rendered alone (its
-    inputs evaluated through the graph, then only that frame drawn at width x height)."""
+    inputs evaluated through the graph, then the node asked for that frame only, as a
+    frame-aware evaluation asks, at width x height)."""
     from .context import EvalContext
 
     n = graph.nodes[toon]
@@ -161,22 +141,18 @@ def _render_frame(graph, ev, toon: str, frame: int, width: int, height: int) -> 
     if "meshes" not in refs or "animation" not in refs:
         raise InputError("inputs 'meshes' and 'animation' must be connected to render the frame", node=toon)
     values = dict(zip(refs, _pull(ev, list(refs.values())), strict=True))
-    anim, meshes = values["animation"], values["meshes"]
+    anim = values["animation"]
     if not 0 <= frame < anim.n_frames:
         raise InputError(f"--frame {frame} is outside the rendered shot's frames 0..{anim.n_frames - 1}", node=toon)
-    values["animation"] = _slice_animation(anim, frame)
-    values["meshes"] = dataclasses.replace(
-        meshes, vertices=meshes.vertices[frame : frame + 1], normals=meshes.normals[frame : frame + 1]
-    )
     params = {**n.params, "width": int(width), "height": int(height)}
-    ctx = EvalContext(toon, base_dir=ev.base_dir)
+    ctx = EvalContext(toon, base_dir=ev.base_dir, frames=(int(frame),))
     try:
         frames = n.type.instantiate().compute(**values, ctx=ctx, **params)["frames"]
     except NodeInputError as e:
         raise InputError(str(e), node=toon) from None
     except Exception as e:  # the renderer's own failure: exit 1, naming the node
         raise NodeFailed(toon, f"{type(e).__name__}: {e}") from None
-    return np.asarray(frames.images[int(frames.frame_image[0])], dtype=np.uint8)
+    return np.asarray(frames.frame(frame), dtype=np.uint8)
 
 
 def build_template(
