@@ -14,7 +14,7 @@ Why a grid and not fitted spheres: a grid follows any head (ears, a chin, a bun)
 fraction of its cell, its cost per query is eight reads whatever the mesh, and the same
 trilinear formula runs in numpy and in the OpenCL kernel. Measured on the built-in head
 (4 mm cells), over the band a lock can reach: a median error of 0.02 mm against the exact
-mesh distance, about a millimetre at worst at sharp features (``tests/nodes/test_colliders.py``).
+mesh distance, about a millimetre at worst at sharp features (``tests/nodes/common/test_colliders.py``).
 """
 
 from __future__ import annotations

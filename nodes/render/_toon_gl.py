@@ -15,7 +15,7 @@ at the output size, the background, the dilation's columns, the ink and the box 
 with the reference's integer rounding (``toon_resolve.frag``). No multisampling: the
 supersampling is the anti-aliasing and the ids stay exact (the reference's multisampled
 code render blends ids at object edges, which widens some of its lines a little: see
-tests/nodes/test_render_toon_gl.py). The camera is the project's pinhole, as
+tests/nodes/render/test_toon_gl.py). The camera is the project's pinhole, as
 ``_toon.CodeRenderer`` renders it: ``Camera.gl_pose``, its focal length, the principal
 point at the image centre shifted into the window.
 """

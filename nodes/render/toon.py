@@ -416,7 +416,7 @@ def _drawing_digest(shot: bytes, meshes: ThicknessMeshes, row: int, cams, head_p
 def render_chunk(job: dict) -> np.ndarray:
     """Render one chunk of drawings (module-level, so a Dask worker can run it) with the
     GL renderer, or with the numpy reference where it cannot start (same job, same
-    output, pixels within the tolerance tests/nodes/test_render_toon_gl.py states; the
+    output, pixels within the tolerance tests/nodes/render/test_toon_gl.py states; the
     node warns when it cannot start where the node runs, a worker falls back silently).
 
     job: vertices, normals (N, K, V, 3); cam_positions, cam_targets, cam_ups (N, 3);
