@@ -23,9 +23,10 @@ from PySide6.QtGui import QColor, QPen
 from PySide6.QtWidgets import QHBoxLayout, QLabel, QListWidget, QMainWindow, QPushButton, QVBoxLayout, QWidget
 
 from hairgraph.cache import atomic_write_bytes
+from hairgraph.types import HairModel
 
 from . import render2d
-from .viewers import SceneView, _is, find_head
+from .viewers import SceneView, find_head
 
 PICK_PX = 9.0
 FIELDS = ("centerline", "left", "right")
@@ -298,7 +299,7 @@ class LockEditor(QMainWindow):
             return
         model = w.outputs.get(self.node_id, {}).get("model")
         locks = []
-        if model is not None and _is(model, "HairModel"):
+        if isinstance(model, HairModel):
             from .viewers import Motion, model_boundary
 
             try:

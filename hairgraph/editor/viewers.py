@@ -1,11 +1,12 @@
 """Docked viewers: frames with a timeline, a 3D orbit view, S(t), match errors, key frames.
 
 Viewers read the latest evaluated outputs (``EditorState.outputs``: node id -> port ->
-value) and pick what to show by duck typing on the value, never by a hard-coded node
-list: rendered frames (an array of images) if some node made them, else an Animation,
-else a MotionDB, else a HairModel at rest. Types that other node packs add later
-(sketches, matches, render frames) are looked for by their attributes, so a viewer
-whose data is absent shows a short note instead of failing. The selected node wins
+value) and pick what to show by the value's type, never by a hard-coded node list:
+rendered frames (an array of images) if some node made them, else an Animation, else a
+MotionDB, else a HairModel at rest (the project's wire types, by ``isinstance``).
+Sketches, matches and rendered frames are recognised by the attributes the viewers
+read, so another node pack's types that carry them show too, and a viewer whose data
+is absent shows a short note instead of failing. The selected node wins
 when it has something to show; otherwise the most downstream node does. The key-frame
 view works in the key camera's pixels (the image, y down), with the rendered key frame
 under the strokes once a renderer has run, and lock ids placed so none covers another.
@@ -28,6 +29,8 @@ from PySide6.QtWidgets import (
     QWidget,
 )
 
+from hairgraph.types import Animation, HairModel, HeadMesh, MotionDB
+
 from . import render2d, theme
 
 pg.setConfigOptions(background="#222427", foreground="#c8ccd2", antialias=True)
@@ -36,8 +39,6 @@ FPS = 24.0
 
 
 # what to show ---------------------------------------------------------------------------
-def _is(value, name: str) -> bool:
-    return type(value).__name__ == name
 
 
 def pick(outputs: dict, order: list[str], selected: str | None, pred):
@@ -110,10 +111,10 @@ def model_boundary(m) -> np.ndarray:
 
 
 def find_motion(outputs, order, selected) -> Motion | None:
-    nid, v = pick(outputs, order, selected, lambda v: _is(v, "Animation"))
+    nid, v = pick(outputs, order, selected, lambda v: isinstance(v, Animation))
     if v is not None:
         return Motion("Animation", v.points, v.boundary, v.lock_ids, v.groups, v.head_pose, v.camera, nid)
-    nid, v = pick(outputs, order, selected, lambda v: _is(v, "MotionDB"))
+    nid, v = pick(outputs, order, selected, lambda v: isinstance(v, MotionDB))
     if v is not None:
         S, F = v.points.shape[:2]
         pts = np.asarray(v.points).reshape(S * F, *v.points.shape[2:])
@@ -121,7 +122,7 @@ def find_motion(outputs, order, selected) -> Motion | None:
         pose = np.asarray(v.head_pose).reshape(S * F, 4, 4)
         groups = _groups_for(outputs, v.lock_ids)
         return Motion("MotionDB", pts, bnd, v.lock_ids, groups, pose, None, nid)
-    nid, v = pick(outputs, order, selected, lambda v: _is(v, "HairModel"))
+    nid, v = pick(outputs, order, selected, lambda v: isinstance(v, HairModel))
     if v is not None:
         try:
             bnd = model_boundary(v)[None]
@@ -134,13 +135,13 @@ def find_motion(outputs, order, selected) -> Motion | None:
 def _groups_for(outputs, lock_ids):
     for outs in outputs.values():
         for v in outs.values():
-            if _is(v, "HairModel") and tuple(v.lock_ids) == tuple(lock_ids):
+            if isinstance(v, HairModel) and tuple(v.lock_ids) == tuple(lock_ids):
                 return v.groups
     return tuple("" for _ in lock_ids)
 
 
 def find_head(outputs, order, selected):
-    _, v = pick(outputs, order, selected, lambda v: _is(v, "HeadMesh"))
+    _, v = pick(outputs, order, selected, lambda v: isinstance(v, HeadMesh))
     return v
 
 
@@ -439,7 +440,7 @@ class View3D(QWidget):
     def set_data(self, outputs, order, selected):
         head = find_head(outputs, order, selected)
         m = find_motion(outputs, order, selected)
-        _, model = pick(outputs, order, selected, lambda v: _is(v, "HairModel"))
+        _, model = pick(outputs, order, selected, lambda v: isinstance(v, HairModel))
         if model is not None:
             try:
                 bnd = model_boundary(model)[None]
