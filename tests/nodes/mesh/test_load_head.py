@@ -41,7 +41,7 @@ def test_builtin_heads(tmp_path, name):
     assert np.isfinite(head.vertices).all()
     mesh = head.to_trimesh()
     assert mesh.is_watertight and mesh.is_winding_consistent and mesh.volume > 0
-    # The head part (the neck comes after it, see test_builtin_neck.py) is the head space's
+    # The head part (the neck comes after it, see the neck tests below) is the head space's
     # reference: about 20 cm tall and centred on the origin.
     hv, _ = builtin_head_part(name)
     np.testing.assert_array_equal(head.vertices[: len(hv)], hv)
