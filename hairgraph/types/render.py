@@ -96,6 +96,11 @@ class Frames:
         """(N,) int64, the shot frames that have an image, ascending."""
         return np.flatnonzero(np.asarray(self.frame_image) >= 0)
 
+    def not_rendered(self, frames) -> list[int]:
+        """The shot frames of ``frames`` ((N,) int) that have no image here, in order."""
+        fi = np.asarray(self.frame_image)
+        return [int(t) for t in np.asarray(frames, dtype=np.int64) if fi[t] < 0]
+
     def frame(self, t: int) -> np.ndarray:
         """(H, W, 3) uint8, the image frame ``t`` shows; ValueError for a frame not rendered."""
         i = int(self.frame_image[t])

@@ -40,7 +40,7 @@ class ExportFrames:
     def compute(self, frames: Frames, *, pattern: str, first_number: int, ctx) -> dict:
         wanted = ctx.shot_frames(frames.n_frames).tolist()
         shown = [int(frames.frame_image[t]) for t in wanted]
-        missing = [t for t, i in zip(wanted, shown) if i < 0]
+        missing = frames.not_rendered(wanted)
         if missing:
             raise NodeInputError(f"frames: frame {missing[0]} was not rendered")
         names = []

@@ -124,7 +124,7 @@ class ExportVideo:
         if frames.n_frames == 0:
             raise NodeInputError("frames: the shot has no frames")
         wanted = ctx.shot_frames(frames.n_frames)
-        missing = [int(t) for t in wanted if frames.frame_image[t] < 0]
+        missing = frames.not_rendered(wanted)
         if missing:
             raise NodeInputError(f"frames: frame {missing[0]} was not rendered")
         shot_frames = None if ctx.frames is None else wanted

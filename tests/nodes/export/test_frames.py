@@ -49,3 +49,15 @@ def test_failed_write_leaves_nothing(tmp_path, monkeypatch):
     with pytest.raises(OSError):
         run(frames(3), tmp_path)
     assert list((tmp_path / "frames").iterdir()) == []
+
+
+def test_a_frame_without_an_image_is_refused_before_anything_is_written(tmp_path):
+    from hairgraph.types.render import Frames
+
+    fr = frames(3)
+    part = Frames(images=fr.images[:1], frame_image=np.array([0, -1, -1], np.int32), fps=fr.fps)
+    with pytest.raises(NodeInputError, match="frame 1 was not rendered"):
+        run(part, tmp_path)
+    assert not (tmp_path / "frames").exists()
+    ctx = EvalContext("frames", out_dir=tmp_path, frames=(0,))  # the frame it has: written
+    assert ExportFrames().compute(part, ctx=ctx, **NT.default_params())["files"] == ["frames/frame_0001.png"]
