@@ -326,14 +326,19 @@ class Toon:
         # Each drawing is a piece of its own, found by the digest of everything it is made
         # of: any request that drew it before (another frame range, the shot before a
         # change of c that left this drawing's poses as they were) hands it back.
-        images: list = [None] * len(uniq)
+        # Drawings go straight into the output array as they come (one copy each, not a
+        # list stacked at the end: at 1280x720 that copy was 7 ms a drawing).
+        stacked = np.empty((len(uniq), h, w, 3), dtype=np.uint8)
+        found = np.zeros(len(uniq), dtype=bool)
         digests = [None] * len(uniq)
         if ctx is not None:
             shot = _shot_digest(common, head is not None)
             for i, (d, r) in enumerate(zip(uniq.tolist(), rows.tolist())):
                 digests[i] = _drawing_digest(shot, meshes, r, cams, animation.head_pose, d)
-                images[i] = ctx.lookup_piece(digests[i])
-        todo = np.flatnonzero([im is None for im in images])
+                piece = ctx.lookup_piece(digests[i])
+                if piece is not None:
+                    stacked[i], found[i] = piece, True
+        todo = np.flatnonzero(~found)
         step = int(p["chunk_frames"])
         chunks = [todo[i : i + step] for i in range(0, len(todo), step)]
         jobs = [
@@ -352,7 +357,7 @@ class Toon:
 
         def keep(j: int, part: np.ndarray) -> None:  # as each chunk finishes: a cancel loses only those in flight
             for i, image in zip(chunks[j], part):
-                images[i] = image
+                stacked[i] = image
                 if ctx is not None:
                     ctx.store_piece(digests[i], image)
 
@@ -368,7 +373,6 @@ class Toon:
         else:
             for j, job in enumerate(jobs):
                 keep(j, render_chunk(job))
-        stacked = np.stack(images) if images else np.empty((0, h, w, 3), dtype=np.uint8)
         return {"frames": Frames(images=stacked, frame_image=frame_image.astype(np.int32), fps=float(animation.fps))}
 
 

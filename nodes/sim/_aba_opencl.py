@@ -52,13 +52,34 @@ last_build_seconds = 0.0  # wall time of the most recent program build (0 when c
 
 
 _DEVICE_LIST: list = []
+_REJECTED: list[str] = []  # one line per visible device that could not build a kernel
+
+# A device is usable only if it builds a kernel: a PoCL whose LLVM predates the host CPU
+# (pyopencl's bundled PoCL 3.0 / LLVM 14 on a Zen 5, say) lists a device that then fails
+# every build with "unknown target CPU 'generic'". Probing once per process keeps such a
+# device out of the choice, so another platform (Debian's pocl-opencl-icd) or the numpy
+# backend is used instead of failing the simulation.
+_PROBE_SOURCE = "__kernel void probe(__global float *a) { a[get_global_id(0)] *= 2.0f; }"
 
 
 def _devices():
-    """Every visible OpenCL device (enumerated once per process: it takes ~20 ms)."""
+    """Every visible OpenCL device that builds a kernel (probed once per process)."""
     if not _DEVICE_LIST:
         _DEVICE_LIST.append(_enumerate_devices())
     return _DEVICE_LIST[0]
+
+
+def _probe(device) -> str | None:
+    """None when ``device`` builds a trivial kernel, else one line saying why not."""
+    import pyopencl as cl
+
+    try:
+        cl.Program(cl.Context([device]), _PROBE_SOURCE).build()
+    except Exception as e:
+        lines = [ln.strip() for ln in str(e).splitlines() if ln.strip().startswith("error")]
+        platform = " ".join(device.platform.version.split()[:4])  # "OpenCL 3.0 PoCL 3.0-rc2"
+        return f"{device.name!r} ({platform}): {lines[0] if lines else type(e).__name__}"
+    return None
 
 
 def _enumerate_devices():
@@ -68,28 +89,49 @@ def _enumerate_devices():
         return []
     out = []
     try:
-        for p in cl.get_platforms():
-            try:
-                out.extend(p.get_devices())
-            except Exception:
-                continue
+        platforms = cl.get_platforms()
     except Exception:
         return []
+    for p in platforms:
+        try:
+            devices = p.get_devices()
+        except Exception:
+            continue
+        for d in devices:
+            why = _probe(d)
+            if why is None:
+                out.append(d)
+            else:
+                _REJECTED.append(why)
     return out
 
 
 def opencl_available() -> bool:
-    """True when pyopencl imports and at least one OpenCL device is visible."""
+    """True when pyopencl imports and at least one OpenCL device builds a kernel."""
     return bool(_devices())
 
 
+def unavailable_reason() -> str:
+    """Why ``opencl_available()`` is False, in one line ("" when it is True)."""
+    if _devices():
+        return ""
+    if _REJECTED:
+        return (
+            "no OpenCL device could build a kernel: "
+            + "; ".join(_REJECTED)
+            + " (a PoCL older than this CPU: install Debian's pocl-opencl-icd)"
+        )
+    return "no OpenCL device found (pip install pocl-binary-distribution gives a CPU one)"
+
+
 def default_device():
-    """The first CPU device (PoCL), else the first device. Raises RuntimeError if none."""
+    """The first CPU device (PoCL) that builds a kernel, else the first such device.
+    Raises RuntimeError if none."""
     import pyopencl as cl
 
     devs = _devices()
     if not devs:
-        raise RuntimeError("no OpenCL device found (pip install pocl-binary-distribution gives a CPU one)")
+        raise RuntimeError(unavailable_reason())
     cpus = [d for d in devs if d.type & cl.device_type.CPU]
     return (cpus or devs)[0]
 

@@ -110,14 +110,14 @@ class SimBatch:
 
         use = backend
         if backend in ("auto", "opencl"):
-            from ._aba_opencl import opencl_available
+            from ._aba_opencl import opencl_available, unavailable_reason
 
             if opencl_available():
                 use = "opencl"
             elif backend == "opencl":
-                raise NodeInputError("backend 'opencl' asked for, but no OpenCL device is available")
+                raise NodeInputError(f"backend 'opencl' asked for, but {unavailable_reason()}")
             else:
-                ctx.warn("no OpenCL device found: using the numpy reference simulation (much slower)")
+                ctx.warn(f"{unavailable_reason()}: using the numpy reference simulation (much slower)")
                 use = "numpy"
 
         n_chunks = max(1, math.ceil(D / chunk_designs))

@@ -151,3 +151,18 @@ def test_the_node_without_contact_gives_the_same_database(hair):
 def test_the_node_refuses_unstable_contact(hair):
     with pytest.raises(NodeInputError, match="unstable contact"):
         simulate(hair, designs([{"kind": "wind", "magnitude": 0.0}]), contact_stiffness=1e7)
+
+
+def test_a_device_that_cannot_build_kernels_falls_back_to_numpy_saying_why(hair, monkeypatch):
+    # as on a CPU newer than the PoCL's LLVM: the device is listed, and every build fails
+    from hairgraph_nodes.sim import _aba_opencl
+
+    reason = "'pthread-AMD EPYC' (OpenCL 3.0 PoCL 3.0-rc2): error: unknown target CPU 'generic'"
+    monkeypatch.setattr(_aba_opencl, "_DEVICE_LIST", [[]])
+    monkeypatch.setattr(_aba_opencl, "_REJECTED", [reason])
+    ctx = EvalContext("sim")
+    db = simulate(hair, designs([STILL]), ctx=ctx, backend="auto")
+    assert db.points.shape[0] == 2 and np.isfinite(db.points).all()
+    assert any("unknown target CPU 'generic'" in w and "numpy" in w for w in ctx.warnings)
+    with pytest.raises(NodeInputError, match="no OpenCL device could build a kernel.*unknown target CPU"):
+        simulate(hair, designs([STILL]), backend="opencl")
