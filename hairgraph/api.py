@@ -8,7 +8,7 @@
     model = g.evaluate("strands.model")              # lazy: repeated pulls hit the cache
     hairgraph.save(g, "mine.hgraph")                 # atomic
 
-Everything here is a thin, documented face over ``graph``, ``fileformat`` and
+Everything here is a thin, documented face over ``graph``, ``fileformat``, ``catalog`` and
 ``evaluate``; it adds no behaviour of its own.
 """
 
@@ -16,6 +16,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from .catalog import default_registry
 from .fileformat import load as _load
 from .fileformat import save as _save
 from .graph import Graph
@@ -33,8 +34,8 @@ def save(graph: Graph, path: str | Path) -> None:
 
 
 def new(registry: Registry | None = None) -> Graph:
-    """An empty graph over the installed node types."""
-    return Graph(registry)
+    """An empty graph over ``registry`` (default: the installed node types and the user's presets)."""
+    return Graph(registry or default_registry())
 
 
 __all__ = ["Graph", "load", "save", "new"]

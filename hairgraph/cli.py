@@ -209,7 +209,7 @@ def cmd_validate(args) -> int:
 
 
 def cmd_nodes(args) -> int:
-    from .registry import default_registry
+    from .catalog import default_registry
 
     reg = default_registry()
     types = [t.describe() for t in reg.types()]

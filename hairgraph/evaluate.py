@@ -31,14 +31,16 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from enum import StrEnum
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from .cache import DiskCache, MemoryCache
 from .context import EvalContext
 from .errors import Cancelled, GraphError, HairgraphError, NodeFailed, NodeInputError
-from .graph import Graph
+
+if TYPE_CHECKING:  # the evaluator reads a graph through its methods; graph.py imports this module
+    from .graph import Graph
 
 KEY_SCHEME = "hgkey1"
 

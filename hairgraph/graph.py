@@ -19,7 +19,7 @@ from typing import Any
 import networkx as nx
 
 from .errors import GraphError, InputError, ParamError
-from .registry import Registry, default_registry
+from .registry import Registry
 from .schema import MISSING, NodeType, type_name, types_compatible
 
 NODE_ID_RE = re.compile(r"^[A-Za-z_][A-Za-z0-9_\-]{0,63}$")
@@ -58,8 +58,14 @@ def _split_ref(ref: str, what: str) -> tuple[str, str]:
 class Graph:
     """A dataflow graph of node instances. Mutate it through its methods only."""
 
-    def __init__(self, registry: Registry | None = None, *, path=None):
-        self.registry = registry or default_registry()
+    def __init__(self, registry: Registry, *, path=None):
+        # The node types it is over: ``hairgraph.new()`` gives one over the installed packs
+        # and the user's presets (``hairgraph.catalog``); this layer never picks one itself.
+        if not isinstance(registry, Registry):
+            raise TypeError(
+                f"Graph needs a Registry (hairgraph.new() makes a graph over the installed nodes), got {registry!r}"
+            )
+        self.registry = registry
         self.nodes: dict[str, NodeInstance] = {}
         self._inputs: dict[tuple[str, str], Edge] = {}  # (dst, dst_port) -> edge
         self._topo = nx.DiGraph()

@@ -19,8 +19,8 @@ from pathlib import Path
 from typing import Any
 
 from .cache import atomic_write_bytes
+from .document import graph_from_document, migrate_document, read_document
 from .errors import InputError
-from .fileformat import graph_from_document, migrate_document, read_document
 from .graph import NODE_ID_RE, Graph
 from .registry import Registry
 from .schema import TYPE_ID_RE, In, NodeType, Out, Param
@@ -182,7 +182,7 @@ def subgraph_preset_from(graph: Graph, node_ids: list[str], name: str, *, doc: s
     """A subgraph preset document from a selection: edges into the selection become
     exposed inputs, outputs that leave it (or every output of its sinks) exposed outputs."""
     sel = set(node_ids)
-    from .fileformat import graph_to_document
+    from .document import graph_to_document
 
     full = graph_to_document(graph)
     nodes = {k: v for k, v in full["nodes"].items() if k in sel}

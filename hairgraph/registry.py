@@ -11,7 +11,6 @@ from __future__ import annotations
 import os
 import re
 from importlib.metadata import entry_points
-from pathlib import Path
 
 from .errors import InputError
 from .schema import NODE_ATTR, TYPE_ID_RE, NodeType
@@ -72,11 +71,6 @@ class Registry:
             except Exception as e:
                 self.load_problems.append(f"node pack {item!r}: {type(e).__name__}: {e}")
 
-    def load_presets(self, folder: str | Path) -> None:
-        from .presets import load_presets_into
-
-        load_presets_into(self, Path(folder))
-
     def child(self) -> Registry:
         """A copy to add a graph's own presets to without touching the shared one."""
         r = Registry(self._types)
@@ -96,32 +90,3 @@ class Registry:
 
     def types(self) -> list[NodeType]:
         return [self._types[k] for k in sorted(self._types)]
-
-
-def user_preset_dirs() -> list[Path]:
-    """``$HAIRGRAPH_PRESET_PATH`` (os.pathsep separated) and the user's data folder."""
-    dirs = [Path(p) for p in os.environ.get("HAIRGRAPH_PRESET_PATH", "").split(os.pathsep) if p]
-    try:
-        import platformdirs
-
-        dirs.append(Path(platformdirs.user_data_dir("hairgraph")) / "presets")
-    except ImportError:
-        pass
-    return dirs
-
-
-_DEFAULT: Registry | None = None
-
-
-def default_registry() -> Registry:
-    """The installed node packs plus the user's presets, built once per process."""
-    global _DEFAULT
-    if _DEFAULT is None:
-        r = Registry()
-        r.load_entry_points()
-        r.load_env_packs()
-        for d in user_preset_dirs():
-            if d.is_dir():
-                r.load_presets(d)
-        _DEFAULT = r
-    return _DEFAULT

@@ -7,10 +7,10 @@ import pytest
 
 pytest.importorskip("distributed")
 
+from hairgraph.api import new  # noqa: E402
 from hairgraph.cache import DiskCache  # noqa: E402
 from hairgraph.distributed import DaskExecutor, chunk_keys  # noqa: E402
 from hairgraph.evaluate import Evaluator  # noqa: E402
-from hairgraph.graph import Graph  # noqa: E402
 from tests.support.dask_tasks import square_or_die  # noqa: E402
 
 
@@ -22,7 +22,7 @@ def cluster():
 
 
 def _sim_graph():
-    g = Graph()
+    g = new()
     g.add("mesh.load_head", "head")
     g.add("hair.build_strands", "strands", links=6)
     g.add("impulse.design", "impulses", grid_kinds=["wind", "head_move"], grid_directions=3, grid_strengths=[1.0])

@@ -10,7 +10,7 @@ from tests.conftest import ROOT, cli_env
 SCRIPT = """
 import sys
 import hairgraph, hairgraph_nodes
-from hairgraph.registry import default_registry
+from hairgraph.catalog import default_registry
 from hairgraph.graph import Graph
 from hairgraph.evaluate import Evaluator
 reg = default_registry()

@@ -9,7 +9,7 @@ import pytest
 from hairgraph import InputError
 from hairgraph.fileformat import dumps, load, save
 from hairgraph.graph import Graph
-from hairgraph.presets import subgraph_preset_from
+from hairgraph.presets import load_presets_into, subgraph_preset_from
 
 PARAMS_PRESET = {
     "format": "hgpreset",
@@ -45,7 +45,7 @@ def _write(folder, name, doc):
 
 def test_parameter_preset_applies_validated_values(registry, tmp_path):
     _write(tmp_path, "big.hgpreset", PARAMS_PRESET)
-    registry.load_presets(tmp_path)
+    load_presets_into(registry, tmp_path)
     g = Graph(registry)
     g.add("test.add", "a")
     g.apply_preset("a", "big")
@@ -57,7 +57,7 @@ def test_parameter_preset_applies_validated_values(registry, tmp_path):
 def test_subgraph_preset_is_one_node_in_a_graph_and_round_trips(registry, tmp_path):
     graphs = tmp_path / "graphs"
     _write(graphs / "presets", "plus.hgpreset", SUBGRAPH_PRESET)
-    registry.load_presets(graphs / "presets")
+    load_presets_into(registry, graphs / "presets")
     nt = registry.get("preset.plus_two_steps")
     assert list(nt.inputs) == ["x"] and list(nt.outputs) == ["y"] and nt.params["step"].default == 10.0
     g = Graph(registry)
@@ -84,7 +84,7 @@ def test_selection_saved_as_subgraph_preset(registry, tmp_path):
     g.connect("b.out", "c.a")
     doc = subgraph_preset_from(g, ["a", "b"], "two_adds")
     _write(tmp_path, "two.hgpreset", doc)
-    registry.load_presets(tmp_path)
+    load_presets_into(registry, tmp_path)
     h = Graph(registry)
     h.add("test.source", "s", value=1.0)
     h.add("preset.two_adds", "p")
@@ -107,13 +107,13 @@ def test_selection_saved_as_subgraph_preset(registry, tmp_path):
 def test_bad_presets_are_refused_with_the_file_named(registry, tmp_path, over, match):
     _write(tmp_path, "bad.hgpreset", {**SUBGRAPH_PRESET, **over})
     with pytest.raises(InputError, match=match) as e:
-        registry.load_presets(tmp_path)
+        load_presets_into(registry, tmp_path)
     assert "bad.hgpreset" in str(e.value)
 
 
 def test_shipped_presets_load_and_a_graph_can_use_them(tmp_path):
+    from hairgraph.catalog import default_registry
     from hairgraph.fileformat import graph_registry_for
-    from hairgraph.registry import default_registry
     from tests.conftest import ROOT
 
     reg = graph_registry_for(ROOT / "graphs" / "any.hgraph", default_registry())
@@ -140,10 +140,10 @@ def test_subgraph_preset_fields_are_declared_on_the_node_type(registry, tmp_path
     code = registry.get("test.add")
     assert code.content_hash == "" and code.preset_document is None
     _write(tmp_path, "plus.hgpreset", SUBGRAPH_PRESET)
-    registry.load_presets(tmp_path)
+    load_presets_into(registry, tmp_path)
     nt = registry.get("preset.plus_two_steps")
     assert len(nt.content_hash) == 16 and nt.preset_document["type_id"] == "preset.plus_two_steps"
     # editing the preset changes the hash (it is part of its nodes' cache keys)
     _write(tmp_path, "plus.hgpreset", {**SUBGRAPH_PRESET, "doc": "edited"})
-    registry.load_presets(tmp_path)
+    load_presets_into(registry, tmp_path)
     assert registry.get("preset.plus_two_steps").content_hash != nt.content_hash

@@ -11,42 +11,10 @@ the editor's is ``hairgraph.editor.bench`` (``editor``, Qt).
 
 from __future__ import annotations
 
-import os
-import platform
-import statistics
-import time
-
 from ..errors import InputError
+from .common import machine_info, median_seconds
 
-
-def machine_info() -> dict:
-    cpu = platform.processor() or platform.machine()
-    try:
-        with open("/proc/cpuinfo") as f:
-            for line in f:
-                if line.startswith("model name"):
-                    cpu = line.split(":", 1)[1].strip()
-                    break
-    except OSError:
-        pass
-    info = {"cpu": cpu, "cores": os.cpu_count(), "python": platform.python_version()}
-    try:
-        import pyopencl as cl
-
-        devs = [d for p in cl.get_platforms() for d in p.get_devices()]
-        info["opencl_device"] = devs[0].name.strip() if devs else None
-    except Exception:
-        info["opencl_device"] = None
-    return info
-
-
-def median_seconds(fn, repeats: int) -> tuple[float, list[float]]:
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times), times
+__all__ = ["machine_info", "median_seconds", "run", "format_text"]
 
 
 def run(name: str, *, repeats: int | None = None, options: dict | None = None) -> dict:

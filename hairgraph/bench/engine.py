@@ -13,7 +13,7 @@ from ..evaluate import Evaluator
 from ..graph import Graph
 from ..registry import Registry
 from ..schema import In, Out, Param, node
-from . import machine_info, median_seconds
+from .common import machine_info, median_seconds
 
 
 @node("bench.add", version=1, category="Bench")

@@ -214,7 +214,7 @@ def bench_render(repeats: int) -> tuple[dict, dict, dict]:
 
 def run_pipeline_bench(repeats: int = 3) -> dict:
     """docs/CONTRACTS.md's benchmark object for ``hairgraph bench pipeline``."""
-    from . import machine_info
+    from .common import machine_info
 
     results, ratios, info = {}, {}, {}
     for part in (bench_match, bench_render, bench_graph):

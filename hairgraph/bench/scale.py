@@ -12,13 +12,13 @@ import math
 import statistics
 import time
 
-from . import machine_info
+from .common import machine_info
 
 
 def _graph(n_designs: int, duration: float, chunk: int):
-    from ..graph import Graph
+    from ..api import new
 
-    g = Graph()
+    g = new()
     g.add("mesh.load_head", "head")
     g.add("hair.build_strands", "strands")
     # a grid of wind and forces around the head, sized to n designs

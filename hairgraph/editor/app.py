@@ -37,9 +37,9 @@ from PySide6.QtWidgets import (
     QProgressBar,
 )
 
+from hairgraph.catalog import default_registry
 from hairgraph.errors import HairgraphError
 from hairgraph.graph import Graph
-from hairgraph.registry import default_registry
 
 from . import theme
 from .canvas import GraphScene, GraphView
@@ -529,8 +529,8 @@ class MainWindow(QMainWindow):
         self.view.frame_all()
 
     def save_selection_preset(self):
+        from hairgraph.catalog import user_preset_dirs
         from hairgraph.presets import add_preset, save_preset, subgraph_preset_from
-        from hairgraph.registry import user_preset_dirs
 
         ids = self.scene.selected_node_ids()
         if not ids:

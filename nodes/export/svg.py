@@ -33,9 +33,11 @@ def _bezier(uv: np.ndarray) -> str:
     p = np.concatenate([2 * uv[:1] - uv[1:2], uv, 2 * uv[-1:] - uv[-2:-1]])  # end tangents by reflection
     c1 = p[1:-2] + (p[2:-1] - p[:-3]) / 6.0
     c2 = p[2:-1] - (p[3:] - p[1:-2]) / 6.0
-    return " ".join(
-        f"C{a[0]:.2f},{a[1]:.2f} {b[0]:.2f},{b[1]:.2f} {e[0]:.2f},{e[1]:.2f}" for a, b, e in zip(c1, c2, p[2:-1])
-    )
+    # Python floats, formatted row by row: the same text as formatting the numpy scalars,
+    # at a fifth of the time (a shot's SVGs are thousands of these)
+    rows = np.concatenate([c1, c2, p[2:-1]], axis=1).tolist()
+    template = "C{:.2f},{:.2f} {:.2f},{:.2f} {:.2f},{:.2f}".format
+    return " ".join(template(*r) for r in rows)
 
 
 def head_outline(head_world: np.ndarray, camera: Camera):
@@ -48,7 +50,7 @@ def head_outline(head_world: np.ndarray, camera: Camera):
     if depth.min() <= Z_NEAR:
         return None
     hull = uv[ConvexHull(uv).vertices]
-    d = "M" + " L".join(f"{u:.2f},{v:.2f}" for u, v in hull) + " Z"
+    d = "M" + " L".join(f"{u:.2f},{v:.2f}" for u, v in hull.tolist()) + " Z"
     return float(camera.project(head_world.mean(axis=0))[1]), d
 
 

@@ -433,9 +433,15 @@ class ToonGL:
 
     # -- one drawing --------------------------------------------------------------------
     def render(
-        self, vertices: np.ndarray, normals: np.ndarray, camera: Camera, head_pose: np.ndarray | None
+        self,
+        vertices: np.ndarray,
+        normals: np.ndarray,
+        camera: Camera,
+        head_pose: np.ndarray | None,
+        out: np.ndarray | None = None,
     ) -> np.ndarray:
-        """One drawing: (height, width, 3) uint8.
+        """One drawing: (height, width, 3) uint8, written into ``out`` when given (so a
+        chunk's drawings are copied once, not twice).
 
         vertices, normals: (K, V, 3) float, world space (``ThicknessMeshes`` layout);
         camera: the supersampled frame's Camera; head_pose: (4, 4) float, head -> world
@@ -457,7 +463,10 @@ class ToonGL:
             points = np.concatenate([lock_pos, head_world])
         win = window(points, camera, pad=max(self.r_in, self.r_sil) + 4, align=s)
         r0, c0, rows, cols = win
-        out = self.background.copy()
+        if out is None:
+            out = self.background.copy()
+        else:
+            out[...] = self.background
         if rows == 0:
             return out
         t = self._ensure_targets(cols, rows)

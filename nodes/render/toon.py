@@ -457,7 +457,7 @@ def render_chunk(job: dict) -> np.ndarray:
             fov = float(job["fov_deg"][i])
             camera = frame_camera(job["cam_positions"][i], job["cam_targets"][i], job["cam_ups"][i], fov, w * s, h * s)
             pose = job["head_pose"][i] if hv is not None else None
-            images[i] = renderer.render(job["vertices"][i], job["normals"][i], camera, pose)
+            renderer.render(job["vertices"][i], job["normals"][i], camera, pose, out=images[i])
     finally:
         renderer.close()
     return images

@@ -211,8 +211,8 @@ def test_non_finite_and_missing_layouts(tmp_path, heads):
 
 
 def test_version_3_keeps_old_parameters():
+    from hairgraph.catalog import default_registry
     from hairgraph.fileformat import graph_from_document
-    from hairgraph.registry import default_registry
 
     assert NT.version == 3 and NT.params["fit_to_head"].default is False
     doc = {

@@ -106,8 +106,8 @@ def test_without_keys_the_old_grid_stays_and_bad_keys_refused():
 
 
 def test_version_1_graph_loads_with_the_old_behaviour():
+    from hairgraph.catalog import default_registry
     from hairgraph.fileformat import graph_from_document
-    from hairgraph.registry import default_registry
 
     doc = {
         "format": "hgraph",
