@@ -7,6 +7,7 @@ import ast
 from pathlib import Path
 
 import networkx as nx
+import pytest
 
 from tests.conftest import ROOT
 
@@ -73,3 +74,14 @@ def test_the_lower_layers_never_reach_up():
     for mod, forbidden in below.items():
         reach = nx.descendants(g, mod)
         assert not reach & forbidden, f"{mod} reaches {sorted(reach & forbidden)}"
+
+
+def test_a_graph_is_over_the_registry_it_is_given_and_new_gives_the_catalogs():
+    import hairgraph
+    from hairgraph.catalog import default_registry
+    from hairgraph.graph import Graph
+
+    with pytest.raises(TypeError, match=r"hairgraph\.new\(\)"):
+        Graph(None)  # the graph layer picks no registry of its own
+    g = hairgraph.new()
+    assert g.registry is default_registry() and "sim.batch" in g.registry
