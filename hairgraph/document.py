@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -257,30 +256,6 @@ def graph_from_document(doc: Any, name: str, registry: Registry, *, path=None) -
             raise InputError(err.reason, file=name, node=err.node, field=err.field) from None
     g.ui = ui
     return g
-
-
-def check_input_files(g: Graph) -> None:
-    """Every input file the graph's parameters name must exist: a ``path`` parameter,
-    or each entry of a ``paths`` one, relative to the graph file's folder. ``builtin:``
-    values and empty strings (no file) are not files; output paths are not inputs."""
-    base = Path(g.path).parent if g.path else Path.cwd()
-    for nid, n in sorted(g.nodes.items()):
-        for pname, param in n.type.params.items():
-            kind = param.resolved_kind()
-            if kind not in ("path", "paths"):
-                continue
-            value = n.params.get(pname, param.default)
-            for f in value if kind == "paths" and isinstance(value, list) else [value]:
-                if not isinstance(f, str) or not f or f.startswith("builtin:"):
-                    continue
-                p = Path(os.path.expanduser(f))
-                if not (p if p.is_absolute() else base / p).exists():
-                    raise InputError(
-                        f"no such file {f!r} (relative to {base})",
-                        file=str(g.path) if g.path else None,
-                        node=nid,
-                        field=pname,
-                    )
 
 
 def graph_to_document(g: Graph) -> dict:

@@ -1,14 +1,16 @@
 """``.hgraph`` files: load (with the presets kept beside the file) and atomic save.
 
-This module owns files on disk; the document inside one (parsing, limits, validation,
-migration, writing it out) is ``hairgraph.document``, whose functions are named here too
-for the callers that open files. It sits above ``presets`` (a file may use the presets
+This module owns files on disk: opening one, checking the input files it names, saving
+one. The document inside a file (parsing, limits, validation, migration, writing it out)
+is ``hairgraph.document``, whose functions are named here too for the callers that open
+files. It sits above ``presets`` (a file may use the presets
 in a ``presets/`` folder beside it) and ``catalog`` (the registry a file is read
 against by default).
 """
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 from .cache import atomic_write_bytes
@@ -17,7 +19,6 @@ from .document import (
     FORMAT,
     FORMAT_VERSION,
     MAX_FILE_BYTES,
-    check_input_files,
     dumps,
     graph_from_document,
     graph_to_document,
@@ -25,9 +26,34 @@ from .document import (
     parse_json_document,
     read_document,
 )
+from .errors import InputError
 from .graph import Edge, Graph
 from .presets import load_presets_into
 from .registry import Registry
+
+
+def check_input_files(g: Graph) -> None:
+    """Every input file the graph's parameters name must exist: a ``path`` parameter,
+    or each entry of a ``paths`` one, relative to the graph file's folder. ``builtin:``
+    values and empty strings (no file) are not files; output paths are not inputs."""
+    base = Path(g.path).parent if g.path else Path.cwd()
+    for nid, n in sorted(g.nodes.items()):
+        for pname, param in n.type.params.items():
+            kind = param.resolved_kind()
+            if kind not in ("path", "paths"):
+                continue
+            value = n.params.get(pname, param.default)
+            for f in value if kind == "paths" and isinstance(value, list) else [value]:
+                if not isinstance(f, str) or not f or f.startswith("builtin:"):
+                    continue
+                p = Path(os.path.expanduser(f))
+                if not (p if p.is_absolute() else base / p).exists():
+                    raise InputError(
+                        f"no such file {f!r} (relative to {base})",
+                        file=str(g.path) if g.path else None,
+                        node=nid,
+                        field=pname,
+                    )
 
 
 def graph_registry_for(path: Path, registry: Registry | None) -> Registry:

@@ -34,7 +34,7 @@ def _bezier(uv: np.ndarray) -> str:
     c1 = p[1:-2] + (p[2:-1] - p[:-3]) / 6.0
     c2 = p[2:-1] - (p[3:] - p[1:-2]) / 6.0
     # Python floats, formatted row by row: the same text as formatting the numpy scalars,
-    # at a fifth of the time (a shot's SVGs are thousands of these)
+    # in half the time (a shot's SVGs are thousands of these)
     rows = np.concatenate([c1, c2, p[2:-1]], axis=1).tolist()
     template = "C{:.2f},{:.2f} {:.2f},{:.2f} {:.2f},{:.2f}".format
     return " ".join(template(*r) for r in rows)

@@ -326,8 +326,7 @@ class Toon:
         # Each drawing is a piece of its own, found by the digest of everything it is made
         # of: any request that drew it before (another frame range, the shot before a
         # change of c that left this drawing's poses as they were) hands it back.
-        # Drawings go straight into the output array as they come (one copy each, not a
-        # list stacked at the end: at 1280x720 that copy was 7 ms a drawing).
+        # The output array, filled as pieces are found and as chunks finish.
         stacked = np.empty((len(uniq), h, w, 3), dtype=np.uint8)
         found = np.zeros(len(uniq), dtype=bool)
         digests = [None] * len(uniq)

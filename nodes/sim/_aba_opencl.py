@@ -74,7 +74,7 @@ def _probe(device) -> str | None:
     import pyopencl as cl
 
     try:
-        cl.Program(cl.Context([device]), _PROBE_SOURCE).build()
+        cl.Program(_context(device)[0], _PROBE_SOURCE).build()  # the context the kernels will use
     except Exception as e:
         lines = [ln.strip() for ln in str(e).splitlines() if ln.strip().startswith("error")]
         platform = " ".join(device.platform.version.split()[:4])  # "OpenCL 3.0 PoCL 3.0-rc2"
