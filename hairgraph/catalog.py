@@ -2,8 +2,8 @@
 
 This module owns ``default_registry()``, the registry that the command line, the editor
 and ``hairgraph.load`` / ``hairgraph.new`` use when given none, and where the user's
-presets live (``user_preset_dirs``). It is the one engine module that knows both the
-registry and the presets, so neither of those imports the other.
+presets live (``user_preset_dirs``). Presets are added to a registry from here, above
+both, so ``registry`` never imports ``presets`` (which itself builds on ``registry``).
 """
 
 from __future__ import annotations

@@ -3,9 +3,8 @@
 This module owns files on disk: opening one, checking the input files it names, saving
 one. The document inside a file (parsing, limits, validation, migration, writing it out)
 is ``hairgraph.document``, whose functions are named here too for the callers that open
-files. It sits above ``presets`` (a file may use the presets
-in a ``presets/`` folder beside it) and ``catalog`` (the registry a file is read
-against by default).
+files. It sits above ``presets`` (a file may use the presets in a ``presets/`` folder
+beside it) and ``catalog`` (the registry a file is read against by default).
 """
 
 from __future__ import annotations
