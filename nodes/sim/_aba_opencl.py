@@ -54,31 +54,32 @@ last_build_seconds = 0.0  # wall time of the most recent program build (0 when c
 _DEVICE_LIST: list = []
 _REJECTED: list[str] = []  # one line per visible device that could not build a kernel
 
-# A device is usable only if it builds a kernel: a PoCL whose LLVM predates the host CPU
-# (pyopencl's bundled PoCL 3.0 / LLVM 14 on a Zen 5, say) lists a device that then fails
-# every build with "unknown target CPU 'generic'". Probing once per process keeps such a
-# device out of the choice, so another platform (Debian's pocl-opencl-icd) or the numpy
-# backend is used instead of failing the simulation.
+# A device is usable only if it runs the chain kernel: a PoCL whose LLVM predates the host
+# CPU lists a device that then fails. pyopencl's bundled PoCL 3.0 / LLVM 14 fails every
+# build on a Zen 5 ("unknown target CPU 'generic'": the trivial build below, once per
+# process, finds that), and on a Zen 4 builds trivial kernels but not the chain kernel, or
+# aborts the process generating its code (``_opencl_check`` finds that, in a child process,
+# once per machine and driver). Such a device is kept out of the choice, so another
+# platform (Debian's pocl-opencl-icd) or the numpy backend is used instead of failing.
 _PROBE_SOURCE = "__kernel void probe(__global float *a) { a[get_global_id(0)] *= 2.0f; }"
 
 
 def _devices():
-    """Every visible OpenCL device that builds a kernel (probed once per process)."""
+    """Every visible OpenCL device that runs the chain kernel (probed once per process)."""
     if not _DEVICE_LIST:
         _DEVICE_LIST.append(_enumerate_devices())
     return _DEVICE_LIST[0]
 
 
 def _probe(device) -> str | None:
-    """None when ``device`` builds a trivial kernel, else one line saying why not."""
+    """None when ``device`` builds a trivial kernel, else the compiler's first error line."""
     import pyopencl as cl
 
     try:
         cl.Program(_context(device)[0], _PROBE_SOURCE).build()  # the context the kernels will use
     except Exception as e:
         lines = [ln.strip() for ln in str(e).splitlines() if ln.strip().startswith("error")]
-        platform = " ".join(device.platform.version.split()[:4])  # "OpenCL 3.0 PoCL 3.0-rc2"
-        return f"{device.name!r} ({platform}): {lines[0] if lines else type(e).__name__}"
+        return lines[0] if lines else type(e).__name__
     return None
 
 
@@ -92,22 +93,25 @@ def _enumerate_devices():
         platforms = cl.get_platforms()
     except Exception:
         return []
-    for p in platforms:
+    from ._opencl_check import device_verdict
+
+    for pi, p in enumerate(platforms):
         try:
             devices = p.get_devices()
         except Exception:
             continue
-        for d in devices:
-            why = _probe(d)
+        for di, d in enumerate(devices):
+            why = _probe(d) or device_verdict(d, pi, di)
             if why is None:
                 out.append(d)
             else:
-                _REJECTED.append(why)
+                platform = " ".join(p.version.split()[:4])  # "OpenCL 3.0 PoCL 3.0-rc2"
+                _REJECTED.append(f"{d.name!r} ({platform}): {why}")
     return out
 
 
 def opencl_available() -> bool:
-    """True when pyopencl imports and at least one OpenCL device builds a kernel."""
+    """True when pyopencl imports and at least one OpenCL device runs the chain kernel."""
     return bool(_devices())
 
 
@@ -117,7 +121,7 @@ def unavailable_reason() -> str:
         return ""
     if _REJECTED:
         return (
-            "no OpenCL device could build a kernel: "
+            "no OpenCL device runs the chain kernel: "
             + "; ".join(_REJECTED)
             + " (a PoCL older than this CPU: install Debian's pocl-opencl-icd)"
         )

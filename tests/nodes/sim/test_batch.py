@@ -164,5 +164,5 @@ def test_a_device_that_cannot_build_kernels_falls_back_to_numpy_saying_why(hair,
     db = simulate(hair, designs([STILL]), ctx=ctx, backend="auto")
     assert db.points.shape[0] == 2 and np.isfinite(db.points).all()
     assert any("unknown target CPU 'generic'" in w and "numpy" in w for w in ctx.warnings)
-    with pytest.raises(NodeInputError, match="no OpenCL device could build a kernel.*unknown target CPU"):
+    with pytest.raises(NodeInputError, match="no OpenCL device runs the chain kernel.*unknown target CPU"):
         simulate(hair, designs([STILL]), backend="opencl")
