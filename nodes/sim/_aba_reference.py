@@ -31,6 +31,7 @@ from ._chain_model import (
     assemble_result,
     check_run,
     contact_link_forces,
+    cross,
     drive_scalars,
     head_base_state,
     qconj,
@@ -113,36 +114,36 @@ def forward_dynamics(
         if i > 0:
             r = np.zeros((B, 3))
             r[:, 1] = -ll[:, i - 1]
-            u = u - np.cross(r, w)
+            u = u - cross(r, w)
         w = _mv(E[:, i], w) + vb[:, i]
         u = _mv(E[:, i], u)
         Rw = Rw @ Rq[:, i]
-        cw[:, i] = np.cross(w, vb[:, i])
-        cu[:, i] = np.cross(u, vb[:, i])
+        cw[:, i] = cross(w, vb[:, i])
+        cu[:, i] = cross(u, vb[:, i])
         c = np.zeros((B, 3))
         c[:, 1] = -0.5 * ll[:, i]
         cx = _skew(c)
         A = Ic[:, i, :, None] * eye - m[:, i, None, None] * (cx @ cx)
         Bm = m[:, i, None, None] * cx
-        hw = _mv(A, w) + m[:, i, None] * np.cross(c, u)
-        hu = m[:, i, None] * (u - np.cross(c, w))
+        hw = _mv(A, w) + m[:, i, None] * cross(c, u)
+        hu = m[:, i, None] * (u - cross(c, w))
         # external force on the COM, world -> link coordinates
-        v_com = _mv(Rw, u + np.cross(w, c))
+        v_com = _mv(Rw, u + cross(w, c))
         F = drive.link_weights[:, i, None] * f_push + drive.drag[:, None] * (wind - v_com)
         if external_forces is not None:
             F = F + external_forces[:, i]
         f = _mtv(Rw, F)
-        pw[:, i] = np.cross(w, hw) + np.cross(u, hu) - np.cross(c, f)
-        pu[:, i] = np.cross(w, hu) - f
+        pw[:, i] = cross(w, hw) + cross(u, hu) - cross(c, f)
+        pu[:, i] = cross(w, hu) - f
         if contact:
             Rh = Rh @ Rq[:, i]
             xh = xh - Rh[:, :, 1] * ll[:, i, None]  # point i+1
             rd = np.zeros((B, 3))
             rd[:, 1] = -ll[:, i]
-            v_link = u + np.cross(w, rd)
-            v_head = u0 + np.cross(w0, xh - model.root_positions) if moving else None
+            v_link = u + cross(w, rd)
+            v_head = u0 + cross(w0, xh - model.root_positions) if moving else None
             fc = contact_link_forces(model, i, xh, Rh, v_link, v_head)
-            pw[:, i] -= np.cross(rd, fc)
+            pw[:, i] -= cross(rd, fc)
             pu[:, i] -= fc
         IA_A[:, i], IA_B[:, i], IA_C[:, i] = A, Bm, m[:, i, None, None] * eye
 
@@ -177,7 +178,7 @@ def forward_dynamics(
         IA_C[:, i - 1] += C2
         fu = _mtv(Ei, pau)
         pu[:, i - 1] += fu
-        pw[:, i - 1] += _mtv(Ei, paw) + np.cross(r, fu)
+        pw[:, i - 1] += _mtv(Ei, paw) + cross(r, fu)
 
     # pass 3: accelerations (root to tip)
     out = np.empty((B, L, 3))
@@ -186,7 +187,7 @@ def forward_dynamics(
         if i > 0:
             r = np.zeros((B, 3))
             r[:, 1] = -ll[:, i - 1]
-            au = au - np.cross(r, aw)
+            au = au - cross(r, aw)
         aw = _mv(E[:, i], aw) + cw[:, i]
         au = _mv(E[:, i], au) + cu[:, i]
         qdd = _mv(Dinv[:, i], uu[:, i] - _mv(IA_A[:, i], aw) - _mv(IA_B[:, i], au))

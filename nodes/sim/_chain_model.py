@@ -37,6 +37,22 @@ from hairgraph.types import Colliders
 # ---------------------------------------------------------------------------------------
 
 
+def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``np.cross`` of (..., 3) float64 arrays (broadcast) -> (..., 3) float64, with its
+    arithmetic (the same bits) but without its axis handling, which costs more than the
+    products on the reference's small per-link arrays (half its time, measured)."""
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    out = np.empty(np.broadcast_shapes(a.shape, b.shape), dtype=np.result_type(a, b))
+    np.multiply(a1, b2, out=out[..., 0])
+    out[..., 0] -= a2 * b1
+    np.multiply(a2, b0, out=out[..., 1])
+    out[..., 1] -= a0 * b2
+    np.multiply(a0, b1, out=out[..., 2])
+    out[..., 2] -= a1 * b0
+    return out
+
+
 def qmul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Hamilton product a*b. a, b: (..., 4) float64 -> (..., 4) float64."""
     ax, ay, az, aw = np.moveaxis(a, -1, 0)
@@ -483,12 +499,12 @@ def head_base_state(model: ChainBatch, drive: ChainDrive, t: float) -> dict:
     root = np.einsum("bij,bj->bi", R, e) + drive.head_pivot + s[:, None] * drive.head_translation
     # rotation about a fixed axis: the angular velocity s' r is the same in head and world axes
     Tl = np.einsum("bji,bj->bi", R, drive.head_translation)  # R^T T
-    rxe = np.cross(r, e)
+    rxe = cross(r, e)
     w = ds[:, None] * r
     u = ds[:, None] * (rxe + Tl)
     aw = dds[:, None] * r
     # d/dt of the root-coordinate linear velocity; d(R^T)/dt T = -(s' r) x R^T T
-    au = dds[:, None] * (rxe + Tl) - (ds * ds)[:, None] * np.cross(r, Tl)
+    au = dds[:, None] * (rxe + Tl) - (ds * ds)[:, None] * cross(r, Tl)
     gb = np.einsum("bji,j->bi", R, model.gravity)
     return {"R": R, "root": root, "w": w, "u": u, "aw": aw, "au": au - gb}
 
@@ -574,7 +590,7 @@ def gravity_joint_torques(model: ChainBatch, q: np.ndarray) -> np.ndarray:
     L = model.n_links
     tau = np.empty((model.n_chains, L, 3))
     for i in range(L):
-        tw = np.cross(com[:, i:] - pts[:, i : i + 1], fg[:, i:]).sum(axis=1)
+        tw = cross(com[:, i:] - pts[:, i : i + 1], fg[:, i:]).sum(axis=1)
         tau[:, i] = np.einsum("bji,bj->bi", Rw[:, i], tw)
     return tau
 
@@ -785,7 +801,7 @@ def world_points_velocities(model: ChainBatch, drive: ChainDrive, q: np.ndarray,
         ww = ww + np.einsum("bij,bj->bi", R, omega[:, i])
         seg = -R[:, :, 1] * model.link_lengths[:, i, None]
         pts[:, i + 1] = pts[:, i] + seg
-        vel[:, i + 1] = vel[:, i] + np.cross(ww, seg)
+        vel[:, i + 1] = vel[:, i] + cross(ww, seg)
     return pts, vel, Rws
 
 
