@@ -316,66 +316,116 @@ COLLISION_PX_PER_MM = 20.0  # weight of a clearance violation against a pixel of
 ANGLE_PX_PER_RAD = 100.0  # weight of an Eq. 1 angle misfit against a pixel
 
 
+class PolishProblem:
+    """``polish``'s least-squares problem over B locks: the unknowns, the residual, its Jacobian.
+
+    x: (B, 2L) float64, each segment's turn as two angles about axes perpendicular to it
+    (lengths fixed); residuals (B, 4L) float64 per lock: the equal-arc-length resampled
+    projection's misfit to the target points (2L, pixels), Eq. 1's angle misfits (L, a
+    hundredth of a radian weighing as a pixel) and clearance violations (L, weighed as
+    COLLISION_PX_PER_MM pixels per millimetre). points: (B, P, 3) float64 world;
+    target_uv: (B, P, 2) float64; clear: (B, P) float64.
+    """
+
+    def __init__(self, points: np.ndarray, target_uv: np.ndarray, cam: Camera, frame: HeadFrame, clear: np.ndarray):
+        self.B, P, _ = points.shape
+        self.L = P - 1
+        self.n = 2 * self.L  # unknowns per lock
+        seg0 = np.diff(points, axis=1)
+        self.length = np.linalg.norm(seg0, axis=-1)  # (B, L)
+        self.d0 = seg0 / np.maximum(self.length, 1e-300)[..., None]
+        # two unit axes perpendicular to each segment span its rotation vector's plane
+        helper = np.where(np.abs(self.d0[..., :1]) < 0.9, np.array([1.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0]))
+        e1 = np.cross(self.d0, helper)
+        self.e1 = e1 / np.linalg.norm(e1, axis=-1, keepdims=True)
+        self.e2 = np.cross(self.d0, self.e1)
+        self.root = points[:, :1]
+        self.target_uv, self.target_angles = target_uv, segment_angles(target_uv)
+        self.cam, self.frame, self.clear = cam, frame, clear
+        self.every = np.arange(self.B)
+        # the Jacobian's evaluations: every lock 2L + 1 times over (block rows, CSR layout)
+        B, n, m = self.B, self.n, 4 * self.L
+        self._batch = np.tile(self.every, n + 1)
+        self._batch_frame = frame.subset(self._batch)
+        self._indices = (self.every[:, None, None] * n + np.arange(n)[None, None, :]).repeat(m, axis=1).ravel()
+        self._indptr = np.arange(0, B * m * n + 1, n)
+
+    def pose(self, x: np.ndarray, lock=None) -> np.ndarray:
+        """x: (N, 2L) the angles of the locks ``lock`` ((N,) int; None: all B) -> (N, P, 3) world."""
+        lock = self.every if lock is None else lock
+        rv = x.reshape(-1, self.L, 2)
+        axis = rv[..., :1] * self.e1[lock] + rv[..., 1:] * self.e2[lock]
+        seg = rotate_by(self.d0[lock], axis) * self.length[lock][..., None]
+        root = self.root[lock]
+        return np.concatenate([root, root + np.cumsum(seg, axis=1)], axis=1)
+
+    def residuals(self, x: np.ndarray, lock=None, head: HeadFrame | None = None) -> np.ndarray:
+        """x: (N, 2L) -> (N, 4L) float64, as ``pose``; head: the locks' HeadFrame (None: all B)."""
+        lock = self.every if lock is None else lock
+        head = self.frame if head is None else head
+        q = self.pose(x, lock)
+        uv, _ = self.cam.project(q)
+        eq = resample_equal_arc(uv)
+        fit = (eq - self.target_uv[lock])[:, 1:].reshape(-1, 2 * self.L)
+        turn = wrap_angle(segment_angles(eq) - self.target_angles[lock]) * ANGLE_PX_PER_RAD
+        if head.colliders is None:
+            hit = np.zeros((len(lock), self.L))
+        else:
+            hit = np.maximum(self.clear[lock] - head.distance(q), 0.0)[:, 1:] * (1000.0 * COLLISION_PX_PER_MM)
+        return np.concatenate([fit, turn, hit], axis=1)
+
+    def jacobian(self, x: np.ndarray):
+        """x: (B 2L,) -> (B 4L, B 2L) scipy CSR matrix: the residuals' forward differences.
+
+        The Jacobian is block diagonal (locks are independent). scipy's sparse differencing
+        evaluates the residuals once per column group (2L calls over B locks); a lock's
+        rows depend on its own angles only, so here all 2L + 1 evaluations are one call
+        over (2L + 1) B locks, with scipy's step (sqrt(eps) max(1, |x|), signed) and dx:
+        the same matrix, bit for bit (tests/nodes/deform/test_fit.py), in a tenth of the time.
+        """
+        from scipy.sparse import csr_matrix
+
+        B, n, m = self.B, self.n, 4 * self.L
+        xb = x.reshape(B, n)
+        h = np.finfo(np.float64).eps ** 0.5 * ((xb >= 0) * 2.0 - 1.0) * np.maximum(1.0, np.abs(xb))
+        col = np.arange(n)
+        trial = np.broadcast_to(xb, (n + 1, B, n)).copy()  # row 0 as given, row 1 + j with angle j moved
+        trial[1 + col, :, col] = xb[:, col].T + h[:, col].T
+        f = self.residuals(trial.reshape(-1, n), self._batch, self._batch_frame).reshape(n + 1, B, m)
+        dx = (xb + h) - xb
+        blocks = (f[1:] - f[0]).transpose(1, 2, 0) / dx[:, None, :]  # (B, 4L, 2L): d row / d angle
+        return csr_matrix((blocks.ravel(), self._indices, self._indptr), shape=(B * m, B * n))
+
+
 def polish(points: np.ndarray, target_uv: np.ndarray, cam: Camera, frame: HeadFrame, clear: np.ndarray):
     """Refine constructed key poses so Eq. 1's measure of their projection meets the target.
 
     The construction puts the lock's points on the stroke's curve, but its chords and the
     stroke's differ where their points do; a least-squares fit (scipy's trust-region
-    least_squares) over every segment's direction (two angles each, lengths fixed) drives
-    the equal-arc-length resampled projection onto the target points, with a clearance
-    violation weighed as COLLISION_PX_PER_MM pixels per millimetre, so it never buys fit
-    by entering the head.
+    least_squares) of ``PolishProblem`` over every segment's direction (two angles each,
+    lengths fixed) drives the equal-arc-length resampled projection onto the target
+    points, with a clearance violation weighed as COLLISION_PX_PER_MM pixels per
+    millimetre, so it never buys fit by entering the head.
     points: (B, P, 3) float64 world (constructed); target_uv: (B, P, 2) float64;
     clear: (B, P) float64 -> points (B, P, 3) float64, each lock kept only if better
     """
     from scipy.optimize import least_squares
-    from scipy.sparse import block_diag
 
-    B, P, _ = points.shape
-    L = P - 1
-    seg0 = np.diff(points, axis=1)
-    length = np.linalg.norm(seg0, axis=-1)  # (B, L)
-    d0 = seg0 / np.maximum(length, 1e-300)[..., None]
-    # two unit axes perpendicular to each segment span its rotation vector's plane
-    helper = np.where(np.abs(d0[..., :1]) < 0.9, np.array([1.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0]))
-    e1 = np.cross(d0, helper)
-    e1 /= np.linalg.norm(e1, axis=-1, keepdims=True)
-    e2 = np.cross(d0, e1)
-    root = points[:, :1]
-
-    def pose(x):
-        rv = x.reshape(B, L, 2)
-        seg = rotate_by(d0, rv[..., :1] * e1 + rv[..., 1:] * e2) * length[..., None]
-        return np.concatenate([root, root + np.cumsum(seg, axis=1)], axis=1)
-
-    def residual_rows(x):  # (B, 4L): the fit (2L), angles (L) and clearance violations (L), per lock
-        q = pose(x)
-        uv, _ = cam.project(q)
-        eq = resample_equal_arc(uv)
-        fit = (eq - target_uv)[:, 1:].reshape(B, 2 * L)
-        # Eq. 1 itself: angle misfits (a hundredth of a radian weighs as a pixel)
-        turn = wrap_angle(segment_angles(eq) - target_angles) * ANGLE_PX_PER_RAD
-        if frame.colliders is None:
-            hit = np.zeros((B, L))
-        else:
-            hit = np.maximum(clear - frame.distance(q), 0.0)[:, 1:] * (1000.0 * COLLISION_PX_PER_MM)
-        return np.concatenate([fit, turn, hit], axis=1)
-
-    x0 = np.zeros(B * 2 * L)
-    target_angles = segment_angles(target_uv)
-    sparsity = block_diag([np.ones((4 * L, 2 * L))] * B)  # locks are independent
+    problem = PolishProblem(points, target_uv, cam, frame, clear)
+    B, n = problem.B, problem.n
+    x0 = np.zeros(B * n)
     sol = least_squares(
-        lambda x: residual_rows(x).ravel(),
+        lambda x: problem.residuals(x.reshape(B, n)).ravel(),
         x0,
+        jac=problem.jacobian,
         method="trf",
-        jac_sparsity=sparsity,
         x_scale=0.05,
         max_nfev=80,
         ftol=1e-10,
     )
-    before = (residual_rows(x0) ** 2).sum(1)
-    after = (residual_rows(sol.x) ** 2).sum(1)
-    return np.where((after < before)[:, None, None], pose(sol.x), points)
+    before = (problem.residuals(x0.reshape(B, n)) ** 2).sum(1)
+    after = (problem.residuals(sol.x.reshape(B, n)) ** 2).sum(1)
+    return np.where((after < before)[:, None, None], problem.pose(sol.x.reshape(B, n)), points)
 
 
 def segment_rotations(before: np.ndarray, after: np.ndarray) -> np.ndarray:
