@@ -56,31 +56,19 @@ _REJECTED: list[str] = []  # one line per visible device that could not build a 
 
 # A device is usable only if it runs the chain kernel: a PoCL whose LLVM predates the host
 # CPU lists a device that then fails. pyopencl's bundled PoCL 3.0 / LLVM 14 fails every
-# build on a Zen 5 ("unknown target CPU 'generic'": the trivial build below, once per
-# process, finds that), and on a Zen 4 builds trivial kernels but not the chain kernel, or
-# aborts the process generating its code (``_opencl_check`` finds that, in a child process,
-# once per machine and driver). Such a device is kept out of the choice, so another
-# platform (Debian's pocl-opencl-icd) or the numpy backend is used instead of failing.
-_PROBE_SOURCE = "__kernel void probe(__global float *a) { a[get_global_id(0)] *= 2.0f; }"
+# build on a Zen 5 ("unknown target CPU 'generic'"), and on a Zen 4 builds trivial kernels
+# but not the chain kernel, or aborts the process generating its code; even its discarded
+# programs can crash this process when collected. So nothing is built here on a device
+# before ``_opencl_check`` has tried it in a child process (once per machine and driver,
+# remembered on disk); a device that fails is kept out of the choice, and another platform
+# (Debian's pocl-opencl-icd) or the numpy backend is used instead.
 
 
 def _devices():
-    """Every visible OpenCL device that runs the chain kernel (probed once per process)."""
+    """Every visible OpenCL device that runs the chain kernel (asked once per process)."""
     if not _DEVICE_LIST:
         _DEVICE_LIST.append(_enumerate_devices())
     return _DEVICE_LIST[0]
-
-
-def _probe(device) -> str | None:
-    """None when ``device`` builds a trivial kernel, else the compiler's first error line."""
-    import pyopencl as cl
-
-    try:
-        cl.Program(_context(device)[0], _PROBE_SOURCE).build()  # the context the kernels will use
-    except Exception as e:
-        lines = [ln.strip() for ln in str(e).splitlines() if ln.strip().startswith("error")]
-        return lines[0] if lines else type(e).__name__
-    return None
 
 
 def _enumerate_devices():
@@ -101,7 +89,7 @@ def _enumerate_devices():
         except Exception:
             continue
         for di, d in enumerate(devices):
-            why = _probe(d) or device_verdict(d, pi, di)
+            why = device_verdict(d, pi, di)
             if why is None:
                 out.append(d)
             else:

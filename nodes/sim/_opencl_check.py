@@ -1,18 +1,18 @@
 """Whether an OpenCL device really runs the chain kernel: a check in a child process, remembered on disk.
 
-This module owns the second half of the device check of ``_aba_opencl`` (the first is a
-trivial build in the process itself). A PoCL can list a device, build a trivial kernel and
-still fail on the real one: pyopencl's bundled PoCL 3.0 (LLVM 14) on a Zen 4 builds
-``chain_aba.cl`` into a program without its kernel (INVALID_KERNEL_NAME) or aborts the
-whole process in code generation ("LLVM ERROR: Cannot emit physreg copy instruction").
-An abort cannot be caught, so the check runs in a child process (``python -m
-hairgraph_nodes.sim._opencl_check PLATFORM DEVICE``): it simulates a small batch with
-every kernel feature on (forcing, a moving head, soft boundaries, contact with a grid and
-a capsule), in float32 and, where the device has fp64, float64 with both schemes, and
-compares each with the numpy reference. The verdict is kept in the user's cache folder
-(``opencl-checks.json``) under a fingerprint of the device, its driver, the CPU, pyopencl
-and the kernel source, so a machine pays the check (a few seconds) once, and again only
-when one of those changes.
+This module owns the device check of ``_aba_opencl``. A PoCL can list a device and then
+fail every build (pyopencl's bundled PoCL 3.0 on a Zen 5: "unknown target CPU
+'generic'"), or build a trivial kernel and still fail on the real one: the same PoCL on a
+Zen 4 builds ``chain_aba.cl`` into a program without its kernel (INVALID_KERNEL_NAME) or
+aborts the whole process in code generation ("LLVM ERROR: Cannot emit physreg copy
+instruction"). An abort cannot be caught, so the check runs in a child process
+(``python -m hairgraph_nodes.sim._opencl_check PLATFORM DEVICE``): it builds a trivial
+kernel, then simulates a small batch with every kernel feature on (forcing, a moving head,
+soft boundaries, contact with a grid and a capsule), in float32 and, where the device has
+fp64, float64 with both schemes, and compares each with the numpy reference. The verdict
+is kept in the user's cache folder (``opencl-checks.json``) under a fingerprint of the
+device, its driver, the CPU, pyopencl and the kernel source, so a machine pays the check
+(a few seconds) once, and again only when one of those changes.
 """
 
 from __future__ import annotations
@@ -26,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-CHECK_TIMEOUT_S = 300.0
+CHECK_TIMEOUT_S = 120.0  # a check takes 3-8 s on 2 cores; a hung driver is given up on
 _HERE = Path(__file__).parent
 _VERDICTS_FILE = "opencl-checks.json"
 
@@ -200,11 +200,22 @@ def _check_batch():
     return model, drive, State(qexp(rng.normal(size=(B, L, 3)) * 0.3), rng.normal(size=(B, L, 3)))
 
 
+_TRIVIAL_SOURCE = "__kernel void probe(__global float *a) { a[get_global_id(0)] *= 2.0f; }"
+
+
 def run_check(device) -> str | None:
-    """Simulates the check batch on ``device`` and against the numpy reference. -> None, or why not."""
-    from ._aba_opencl import simulate_opencl
+    """Builds a trivial kernel on ``device``, then simulates the check batch there and
+    against the numpy reference. -> None, or why not (the compiler's first error line)."""
+    import pyopencl as cl
+
+    from ._aba_opencl import _context, simulate_opencl
     from ._aba_reference import simulate_reference
 
+    try:
+        cl.Program(_context(device)[0], _TRIVIAL_SOURCE).build()
+    except Exception as e:
+        lines = [ln.strip() for ln in str(e).splitlines() if ln.strip().startswith("error")]
+        return lines[0] if lines else f"a trivial kernel does not build ({type(e).__name__})"
     model, drive, state = _check_batch()
     kw = dict(dt=1 / 4800, steps_per_frame=12, n_frames=4)
     runs = [("float32", "euler", 1e-3)]

@@ -112,6 +112,8 @@ class SimBatch:
         if backend in ("auto", "opencl"):
             from ._aba_opencl import opencl_available, unavailable_reason
 
+            # the first run on a machine (or after a driver update) runs the device check
+            ctx.progress(0.0, "choosing the OpenCL device (its kernel check runs once per machine and driver)")
             if opencl_available():
                 use = "opencl"
             elif backend == "opencl":
