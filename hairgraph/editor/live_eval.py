@@ -222,7 +222,8 @@ class LiveEvaluation(QObject):
             if nid in self.graph.nodes:
                 self.outputs[nid] = outs
 
-    def _on_node_event(self, gen, event, nid, info):
+    def _on_node_event(self, gen, event, nid, ticket):
+        info = self.worker.take(ticket) or {}
         nid = self._job_id(nid) if gen == self.gen else nid
         if gen != self.gen or nid not in self.graph.nodes:
             return
@@ -251,7 +252,8 @@ class LiveEvaluation(QObject):
             else:
                 self._set_state(nid, "failed", "failed", reason)
 
-    def _on_job_partial(self, gen, result):
+    def _on_job_partial(self, gen, ticket):
+        result = self.worker.take(ticket)
         if gen != self.gen or result is None:
             return
         self._merge_outputs(result)
@@ -259,7 +261,8 @@ class LiveEvaluation(QObject):
         self.status.emit(f"frame {', '.join(map(str, result.frames or ()))} shown; rendering the rest…")
         self.frames_shown.emit(result.frames)
 
-    def _on_job_done(self, gen, result, status):
+    def _on_job_done(self, gen, ticket, status):
+        result = self.worker.take(ticket)
         if gen != self.gen:
             return
         self._job_pending = False

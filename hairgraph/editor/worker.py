@@ -17,6 +17,9 @@ memory cache). A newer job arriving in between drops the rest of the older one.
 
 from __future__ import annotations
 
+import importlib
+import itertools
+import os
 import queue
 import threading
 import time
@@ -30,10 +33,32 @@ from hairgraph.evaluate import Evaluator
 PROGRESS_INTERVAL = 0.05  # seconds between progress signals of one node (the UI needs no more)
 
 
+def import_native_stacks() -> None:
+    """Import, on the calling (UI) thread, the native stacks the nodes load lazily: pyrender
+    with PyOpenGL (EGL, as the renderers use it), pyopencl and USD. Importing PyOpenGL
+    builds thousands of ctypes function types, and a garbage collection on the UI thread
+    while the worker thread did that crashed the editor tests (Python 3.11); an import
+    done here, before the worker starts, cannot race. A stack that is not installed is
+    left to the node that needs it to report."""
+    os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
+    # pyrender before OpenGL.GL: it installs PyOpenGL's EGL platform in the order PyOpenGL needs
+    for name in ("pyrender", "OpenGL.GL", "pyopencl", "pxr.Usd"):
+        try:
+            importlib.import_module(name)
+        except Exception:
+            pass
+
+
 class EvalThread(QThread):
-    node_event = Signal(int, str, str, object)  # generation, event, node id, info
-    job_done = Signal(int, object, str)  # generation, EvalResult or None, "ok" | "cancelled" | error text
-    job_partial = Signal(int, object)  # generation, EvalResult of the frames shown first
+    """The worker. Its signals carry only ints and strings across the thread boundary: a
+    Python payload (an event's info, an EvalResult) waits in ``_payloads`` under a ticket
+    that the receiver hands to ``take``. PySide6 (6.8 and later) can corrupt a Python
+    object passed through a cross-thread ``Signal(object)`` (PYSIDE-3124: the editor
+    tests crashed in a later garbage collection); plain values are copied by Qt itself."""
+
+    node_event = Signal(int, str, str, int)  # generation, event, node id, ticket of its info
+    job_done = Signal(int, int, str)  # generation, ticket of the EvalResult or None, "ok" | "cancelled" | error
+    job_partial = Signal(int, int)  # generation, ticket of the EvalResult of the frames shown first
 
     def __init__(self, parent=None, disk=None):
         super().__init__(parent)
@@ -46,8 +71,27 @@ class EvalThread(QThread):
         self._current = -1
         self._stop = False
         self._last_progress: dict[str, float] = {}
+        self._payloads: dict[int, object] = {}
+        self._payloads_lock = threading.Lock()
+        self._tickets = itertools.count()
+
+    def _park(self, payload) -> int:
+        """A ticket for ``payload``, which waits here until ``take``."""
+        with self._payloads_lock:
+            ticket = next(self._tickets)
+            self._payloads[ticket] = payload
+        return ticket
+
+    def take(self, ticket: int):
+        """The payload a signal's ticket names (once; None for an unknown ticket)."""
+        with self._payloads_lock:
+            return self._payloads.pop(ticket, None)
 
     # called from the UI thread ------------------------------------------------------
+    def start(self, *args) -> None:
+        import_native_stacks()
+        super().start(*args)
+
     def submit(self, graph, targets, generation: int, out_dir=None, first_frames=None) -> None:
         """Queue a job; ``first_frames`` (shot frames, or None) are evaluated, and
         reported with ``job_partial``, before the whole shot."""
@@ -66,7 +110,10 @@ class EvalThread(QThread):
         self._stop = True
         self.cancel()
         self._jobs.put(None)
-        self.wait(5000)
+        # A QThread destroyed while its thread runs takes the process down (the editor
+        # tests crashed in a garbage collection that way): wait for the running node to
+        # reach its next cancellation point, which takes seconds at most.
+        self.wait(120_000)
 
     # the worker thread ----------------------------------------------------------------
     def run(self):
@@ -90,7 +137,7 @@ class EvalThread(QThread):
             try:
                 result, status = None, "cancelled"
                 if first_frames is not None:
-                    self.job_partial.emit(gen, ev.evaluate(targets, frames=first_frames))
+                    self.job_partial.emit(gen, self._park(ev.evaluate(targets, frames=first_frames)))
                 if self._jobs.empty():  # else superseded: the newer job runs next
                     result = ev.evaluate(targets)
                     status = "ok"
@@ -103,7 +150,7 @@ class EvalThread(QThread):
                 with self._lock:
                     self._evaluator = None
                     self._current = -1
-            self.job_done.emit(gen, result, status)
+            self.job_done.emit(gen, self._park(result), status)
 
     def _relay(self, gen: int, event: str, info: dict) -> None:
         if self._cancel.is_set() and event in ("node_started", "node_progress"):
@@ -114,4 +161,4 @@ class EvalThread(QThread):
             if now - self._last_progress.get(nid, 0.0) < PROGRESS_INTERVAL and info.get("fraction", 0) < 1.0:
                 return
             self._last_progress[nid] = now
-        self.node_event.emit(gen, event, nid, dict(info))
+        self.node_event.emit(gen, event, nid, self._park(dict(info)))

@@ -49,3 +49,8 @@ def make_window(qtbot, tmp_path):
     yield make
     for w in made:
         w.worker.stop()
+    # Collect this test's windows now, with no worker running: a collection of them during
+    # the next test's evaluation (its worker thread busy) crashed Python 3.11 + PySide6.
+    import gc
+
+    gc.collect()
