@@ -57,11 +57,11 @@ _REJECTED: list[str] = []  # one line per visible device that could not build a 
 # A device is usable only if it runs the chain kernel: a PoCL whose LLVM predates the host
 # CPU lists a device that then fails. pyopencl's bundled PoCL 3.0 / LLVM 14 fails every
 # build on a Zen 5 ("unknown target CPU 'generic'"), and on a Zen 4 builds trivial kernels
-# but not the chain kernel, or aborts the process generating its code; even its discarded
-# programs can crash this process when collected. So nothing is built here on a device
-# before ``_opencl_check`` has tried it in a child process (once per machine and driver,
-# remembered on disk); a device that fails is kept out of the choice, and another platform
-# (Debian's pocl-opencl-icd) or the numpy backend is used instead.
+# but not the chain kernel, or aborts the process generating its code (and a process that
+# built on it can abort at exit: "still have references to IRs"). So nothing is built here
+# on a device before ``_opencl_check`` has tried it in a child process (once per machine
+# and driver, remembered on disk); a device that fails is kept out of the choice, and
+# another platform (Debian's pocl-opencl-icd) or the numpy backend is used instead.
 
 
 def _devices():
