@@ -36,10 +36,10 @@ PROGRESS_INTERVAL = 0.05  # seconds between progress signals of one node (the UI
 def import_native_stacks() -> None:
     """Import, on the calling (UI) thread, the native stacks the nodes load lazily: pyrender
     with PyOpenGL (EGL, as the renderers use it), pyopencl and USD. Importing PyOpenGL
-    builds thousands of ctypes function types, and a garbage collection on the UI thread
-    while the worker thread did that crashed the editor tests (Python 3.11); an import
-    done here, before the worker starts, cannot race. A stack that is not installed is
-    left to the node that needs it to report."""
+    builds thousands of ctypes function types; one crash of the editor tests (a garbage
+    collection on the UI thread) caught the worker doing that. A precaution, not a proven
+    cure: an import done here, before the worker starts, cannot race. A stack that is not
+    installed is left to the node that needs it to report."""
     os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
     # pyrender before OpenGL.GL: it installs PyOpenGL's EGL platform in the order PyOpenGL needs
     for name in ("pyrender", "OpenGL.GL", "pyopencl", "pxr.Usd"):
@@ -52,9 +52,10 @@ def import_native_stacks() -> None:
 class EvalThread(QThread):
     """The worker. Its signals carry only ints and strings across the thread boundary: a
     Python payload (an event's info, an EvalResult) waits in ``_payloads`` under a ticket
-    that the receiver hands to ``take``. PySide6 (6.8 and later) can corrupt a Python
-    object passed through a cross-thread ``Signal(object)`` (PYSIDE-3124: the editor
-    tests crashed in a later garbage collection); plain values are copied by Qt itself."""
+    that the receiver hands to ``take``. A precaution against PySide6's known trouble
+    with Python objects in cross-thread ``Signal(object)`` (PYSIDE-3124); plain values are
+    copied by Qt itself. (It did not by itself stop the editor tests' garbage-collection
+    crash: tests/editor/conftest.py collects with no worker running.)"""
 
     node_event = Signal(int, str, str, int)  # generation, event, node id, ticket of its info
     job_done = Signal(int, int, str)  # generation, ticket of the EvalResult or None, "ok" | "cancelled" | error
@@ -110,9 +111,8 @@ class EvalThread(QThread):
         self._stop = True
         self.cancel()
         self._jobs.put(None)
-        # A QThread destroyed while its thread runs takes the process down (the editor
-        # tests crashed in a garbage collection that way): wait for the running node to
-        # reach its next cancellation point, which takes seconds at most.
+        # A QThread destroyed while its thread runs takes the process down: wait for the
+        # running node to reach its next cancellation point, which takes seconds at most.
         self.wait(120_000)
 
     # the worker thread ----------------------------------------------------------------
