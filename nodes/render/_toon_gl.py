@@ -9,7 +9,8 @@ frame that ``_toon.window`` picks and reads back only the output-sized window: t
 geometry pass (``toon_geometry.vert``/``.frag``: N.L and the highlight term per vertex
 from normals, tangents, light and camera, quantised per pixel to the reference's 8-bit
 codes, then the tone band and the palette's colour or the head's own colour toned; the
-ids; the inverse depth), the outline flags (``toon_edges.frag``: id changes,
+ids; the inverse depth; the head is drawn alone into a layer of its own, kept while the
+camera and its pose stay, and copied in before the locks are drawn), the outline flags (``toon_edges.frag``: id changes,
 inverse-depth kinks), the rows' half of the round dilation (``toon_dilate.frag``) and,
 at the output size, the background, the dilation's columns, the ink and the box filter
 with the reference's integer rounding (``toon_resolve.frag``). No multisampling: the
@@ -195,6 +196,7 @@ def context() -> _Context:
     return ctx
 
 
+_SETUP_UNIT = 15  # the texture unit textures are made on (the passes sample units 0 to 3)
 MAX_RADIUS = 254  # outline radii travel between passes as bytes, 255 meaning "none"
 
 
@@ -283,6 +285,11 @@ class ToonGL:
         else:
             self._head_points = None
         self.n_indices = int(np.asarray(faces).size)
+        # the locks' faces come first, the head's after them: two ranges of one index buffer
+        lock_faces = np.asarray(faces).reshape(-1, 3).max(axis=1) < self.n_lock
+        self.n_lock_indices = 3 * int(np.count_nonzero(lock_faces))
+        if not lock_faces[: self.n_lock_indices // 3].all():
+            raise ValueError("faces: the locks' faces must come before the head's")
 
         self.vao = GL.glGenVertexArrays(1)
         GL.glBindVertexArray(self.vao)
@@ -344,12 +351,16 @@ class ToonGL:
         self.ctx.program("resolve", self._resolve_defines)
         self._cap = (0, 0)  # the framebuffers' size, grown as windows need
         self._targets: dict = {}
+        self._layer: dict = {}  # the head drawn alone, kept while the camera and its pose stay
 
     # -- GL objects ---------------------------------------------------------------------
     def _texture(self, internal, w, h, fmt, typ, data=None) -> int:
         GL = self.ctx.GL
         t = int(GL.glGenTextures(1))
         self._objects["textures"].append(t)
+        # on a unit no pass samples: a texture made mid-drawing (the head layer's) must
+        # not replace one a pass has bound
+        GL.glActiveTexture(GL.GL_TEXTURE0 + _SETUP_UNIT)
         GL.glBindTexture(GL.GL_TEXTURE_2D, t)
         GL.glPixelStorei(GL.GL_UNPACK_ALIGNMENT, 1)
         GL.glTexImage2D(GL.GL_TEXTURE_2D, 0, internal, w, h, 0, fmt, typ, data)
@@ -378,16 +389,19 @@ class ToonGL:
             raise GLUnavailable(f"a toon framebuffer is incomplete (status {int(status):#x})")
         return fb
 
-    def _free_targets(self) -> None:
+    def _free(self, objects: dict | None) -> None:
+        """Delete the GL objects listed in ``objects`` ({"framebuffers": [...], ...})."""
         GL = self.ctx.GL
-        t = self._targets
-        if not t:
+        if not objects:
             return
-        GL.glDeleteFramebuffers(len(t["framebuffers"]), t["framebuffers"])
-        GL.glDeleteRenderbuffers(len(t["renderbuffers"]), t["renderbuffers"])
-        GL.glDeleteTextures(t["textures"])
+        GL.glDeleteFramebuffers(len(objects["framebuffers"]), objects["framebuffers"])
+        GL.glDeleteRenderbuffers(len(objects["renderbuffers"]), objects["renderbuffers"])
+        GL.glDeleteTextures(objects["textures"])
         for k in ("framebuffers", "renderbuffers", "textures"):
-            self._objects[k] = [x for x in self._objects[k] if x not in t[k]]
+            self._objects[k] = [x for x in self._objects[k] if x not in objects[k]]
+
+    def _free_targets(self) -> None:
+        self._free(self._targets)
         self._targets = {}
 
     def _ensure_targets(self, cols: int, rows: int) -> dict:
@@ -430,6 +444,96 @@ class ToonGL:
             GL.glActiveTexture(GL.GL_TEXTURE0 + i)
             GL.glBindTexture(GL.GL_TEXTURE_2D, tex)
             GL.glUniform1i(ctx.loc(prog, name), i)
+
+    def _head_layer(self, camera: Camera, hp: np.ndarray, uniforms) -> dict | None:
+        """The head drawn alone by the geometry pass into a framebuffer of its own, over
+        its own window of the frame, or None when it is outside the frame. Drawn again
+        only when the camera or the head's pose changes: in a shot with a still head the
+        head is rasterised once a chunk, not once a drawing. Every drawing copies it in
+        (the same path whether it was drawn now or before), so a drawing's pixels never
+        depend on the drawings rendered before it. ``uniforms(proj)`` sets the geometry
+        program's uniforms for a window's projection."""
+        key = (camera.gl_pose().tobytes(), camera.focal_pixels(), camera.width, camera.height, hp.tobytes())
+        if self._layer.get("key") == key:
+            return self._layer if self._layer["rows"] else None
+        GL = self.ctx.GL
+        head_world = (self._head_points @ hp[:3, :3].T + hp[:3, 3]).astype(np.float32)
+        r0, c0, rows, cols = window(head_world, camera, pad=max(self.r_in, self.r_sil) + 4, align=self.s)
+        layer = self._layer
+        cap = layer.get("cap", (0, 0))
+        if rows and (cols > cap[0] or rows > cap[1]):
+            self._free(layer.get("objects"))
+            cols_cap, rows_cap = max(cols, cap[0]), max(rows, cap[1])
+            w, h = -(-cols_cap // 256) * 256, -(-rows_cap // 256) * 256
+            before = {k: list(v) for k, v in self._objects.items()}
+            depth = int(GL.glGenRenderbuffers(1))
+            self._objects["renderbuffers"].append(depth)
+            GL.glBindRenderbuffer(GL.GL_RENDERBUFFER, depth)
+            GL.glRenderbufferStorage(GL.GL_RENDERBUFFER, GL.GL_DEPTH_COMPONENT24, w, h)
+            colour = self._texture(GL.GL_RGBA8, w, h, GL.GL_RGBA, GL.GL_UNSIGNED_BYTE)
+            surface = self._texture(GL.GL_RGBA8, w, h, GL.GL_RGBA, GL.GL_UNSIGNED_BYTE)
+            layer = {"fb": self._framebuffer([colour, surface], depth), "cap": (w, h)}
+            layer["objects"] = {k: [x for x in self._objects[k] if x not in before[k]] for k in before}
+        layer.update(key=key, r0=r0, c0=c0, rows=rows, cols=cols)
+        self._layer = layer
+        if not rows:
+            return None
+        GL.glBindFramebuffer(GL.GL_FRAMEBUFFER, layer["fb"])
+        self._clear_geometry()
+        GL.glViewport(0, 0, cols, rows)
+        uniforms(self._projection(camera, r0, c0, rows, cols))
+        GL.glBindVertexArray(self.vao)
+        n_head = self.n_indices - self.n_lock_indices
+        GL.glDrawElements(GL.GL_TRIANGLES, n_head, GL.GL_UNSIGNED_INT, ctypes.c_void_p(4 * self.n_lock_indices))
+        return layer
+
+    def _copy_layer(self, layer: dict, target_fb: int, r0: int, c0: int, rows: int, cols: int) -> None:
+        """Copy the head layer's colour, surface and depth into ``target_fb``, whose
+        window of the frame is (r0, c0, rows, cols): their overlap, pixel for pixel
+        (same formats, no scaling: Mesa copies the memory; GL's rows start at the bottom)."""
+        GL = self.ctx.GL
+        top, bottom = max(r0, layer["r0"]), min(r0 + rows, layer["r0"] + layer["rows"])
+        left, right = max(c0, layer["c0"]), min(c0 + cols, layer["c0"] + layer["cols"])
+        if bottom <= top or right <= left:
+            return
+        src_top = layer["r0"] + layer["rows"]  # the frame row just below each window, in GL's row 0
+        src = (left - layer["c0"], src_top - bottom, right - layer["c0"], src_top - top)
+        dst = (left - c0, r0 + rows - bottom, right - c0, r0 + rows - top)
+        GL.glBindFramebuffer(GL.GL_READ_FRAMEBUFFER, layer["fb"])
+        GL.glBindFramebuffer(GL.GL_DRAW_FRAMEBUFFER, target_fb)
+        for i in range(2):  # a colour blit writes every draw buffer: one attachment at a time
+            GL.glReadBuffer(GL.GL_COLOR_ATTACHMENT0 + i)
+            GL.glDrawBuffers(1, [GL.GL_COLOR_ATTACHMENT0 + i])
+            GL.glBlitFramebuffer(*src, *dst, GL.GL_COLOR_BUFFER_BIT, GL.GL_NEAREST)
+        GL.glBlitFramebuffer(*src, *dst, GL.GL_DEPTH_BUFFER_BIT, GL.GL_NEAREST)
+        GL.glDrawBuffers(2, [GL.GL_COLOR_ATTACHMENT0, GL.GL_COLOR_ATTACHMENT1])
+        GL.glBindFramebuffer(GL.GL_FRAMEBUFFER, target_fb)
+
+    def _clear_geometry(self) -> None:
+        """Clear the bound geometry framebuffer whole: colour and surface to 0, depth to 1.
+        Whole, with no scissor: Mesa clears a scissored part by drawing a quad per buffer
+        (a fifth of a drawing's time on llvmpipe), the whole of it by a clear value per
+        tile, applied as each tile is drawn."""
+        GL = self.ctx.GL
+        GL.glDisable(GL.GL_SCISSOR_TEST)
+        for i in range(2):
+            GL.glClearBufferfv(GL.GL_COLOR, i, np.zeros(4, dtype=np.float32))
+        GL.glClearBufferfv(GL.GL_DEPTH, 0, np.ones(1, dtype=np.float32))
+
+    @staticmethod
+    def _projection(camera: Camera, r0: int, c0: int, rows: int, cols: int) -> np.ndarray:
+        """(4, 4) float64: the full frame's pinhole with its principal point shifted into
+        the window (r0, c0, rows, cols), as pyrender's IntrinsicsCamera makes it
+        (_toon.CodeRenderer): the window's pixels are the frame's pixels there."""
+        f = camera.focal_pixels()
+        cx, cy = 0.5 * camera.width - c0, 0.5 * camera.height - r0
+        proj = np.zeros((4, 4))
+        proj[0, 0], proj[1, 1] = 2.0 * f / cols, 2.0 * f / rows
+        proj[0, 2], proj[1, 2] = 1.0 - 2.0 * cx / cols, 2.0 * cy / rows - 1.0
+        proj[3, 2] = -1.0
+        proj[2, 2] = (Z_FAR + Z_NEAR) / (Z_NEAR - Z_FAR)
+        proj[2, 3] = (2 * Z_FAR * Z_NEAR) / (Z_NEAR - Z_FAR)
+        return proj
 
     # -- one drawing --------------------------------------------------------------------
     def render(
@@ -478,36 +582,23 @@ class ToonGL:
         GL.glBindBuffer(GL.GL_ARRAY_BUFFER, self.vbo_pnt)
         GL.glBufferSubData(GL.GL_ARRAY_BUFFER, 0, pnt.nbytes, pnt)
 
-        # The full frame's pinhole with its principal point shifted into the window, as
-        # pyrender's IntrinsicsCamera makes it (_toon.CodeRenderer): the window's pixels
-        # are the frame's pixels there.
-        f = camera.focal_pixels()
-        cx, cy = 0.5 * camera.width - c0, 0.5 * camera.height - r0
-        proj = np.zeros((4, 4))
-        proj[0, 0], proj[1, 1] = 2.0 * f / cols, 2.0 * f / rows
-        proj[0, 2], proj[1, 2] = 1.0 - 2.0 * cx / cols, 2.0 * cy / rows - 1.0
-        proj[3, 2] = -1.0
-        proj[2, 2] = (Z_FAR + Z_NEAR) / (Z_NEAR - Z_FAR)
-        proj[2, 3] = (2 * Z_FAR * Z_NEAR) / (Z_NEAR - Z_FAR)
         view = np.linalg.inv(pose)
         normal_m = np.linalg.inv(hp[:3, :3]).T
 
-        GL.glViewport(0, 0, cols, rows)
-        GL.glScissor(0, 0, cols, rows)  # clears and passes touch the window only
-        GL.glEnable(GL.GL_SCISSOR_TEST)
         GL.glDisable(GL.GL_CULL_FACE)  # pyrender's double-sided material
         GL.glDisable(GL.GL_BLEND)
 
-        # 1. geometry: the cel colour, the id and the inverse depth of the nearest surface
-        GL.glBindFramebuffer(GL.GL_FRAMEBUFFER, t["fb_geometry"])
+        # 1. geometry: the cel colour, the id and the inverse depth of the nearest
+        # surface; the head first (drawn alone, or kept from an earlier drawing, and
+        # copied in), then the locks over it
         GL.glEnable(GL.GL_DEPTH_TEST)
         GL.glDepthMask(GL.GL_TRUE)
         GL.glDepthFunc(GL.GL_LESS)
-        for i in range(2):
-            GL.glClearBufferfv(GL.GL_COLOR, i, np.zeros(4, dtype=np.float32))
-        GL.glClearBufferfv(GL.GL_DEPTH, 0, np.ones(1, dtype=np.float32))
         prog = ctx.use("geometry")
-        GL.glUniformMatrix4fv(ctx.loc(prog, "P"), 1, GL.GL_TRUE, proj.astype(np.float32))
+
+        def set_projection(proj: np.ndarray) -> None:
+            GL.glUniformMatrix4fv(ctx.loc(prog, "P"), 1, GL.GL_TRUE, proj.astype(np.float32))
+
         GL.glUniformMatrix4fv(ctx.loc(prog, "V"), 1, GL.GL_TRUE, view.astype(np.float32))
         GL.glUniformMatrix4fv(ctx.loc(prog, "head_pose"), 1, GL.GL_TRUE, hp.astype(np.float32))
         GL.glUniformMatrix3fv(ctx.loc(prog, "head_normal_m"), 1, GL.GL_TRUE, normal_m.astype(np.float32))
@@ -524,8 +615,17 @@ class ToonGL:
         GL.glUniform1f(ctx.loc(prog, "deep_threshold"), f32(style.deep_threshold))
         GL.glUniform1f(ctx.loc(prog, "highlight_threshold"), f32(1.0 - style.specular_width))
         GL.glUniform3fv(ctx.loc(prog, "tone_factors"), 4, head_tone_factors(style).astype(np.float32))
+        layer = self._head_layer(camera, hp, set_projection) if self._head_points is not None else None
+        GL.glBindFramebuffer(GL.GL_FRAMEBUFFER, t["fb_geometry"])
+        self._clear_geometry()
+        if layer is not None:
+            self._copy_layer(layer, t["fb_geometry"], r0, c0, rows, cols)
+        GL.glViewport(0, 0, cols, rows)
+        GL.glScissor(0, 0, cols, rows)  # the passes touch the window only
+        GL.glEnable(GL.GL_SCISSOR_TEST)
+        set_projection(self._projection(camera, r0, c0, rows, cols))
         GL.glBindVertexArray(self.vao)
-        GL.glDrawElements(GL.GL_TRIANGLES, self.n_indices, GL.GL_UNSIGNED_INT, ctypes.c_void_p(0))
+        GL.glDrawElements(GL.GL_TRIANGLES, self.n_lock_indices, GL.GL_UNSIGNED_INT, ctypes.c_void_p(0))
         GL.glDisable(GL.GL_DEPTH_TEST)
         GL.glBindVertexArray(ctx.empty_vao)
 
@@ -597,4 +697,4 @@ class ToonGL:
             GL.glDeleteVertexArrays(1, [self.vao])
         finally:
             self._objects = None
-            self._targets = {}
+            self._targets, self._layer = {}, {}

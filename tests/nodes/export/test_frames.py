@@ -61,3 +61,27 @@ def test_a_frame_without_an_image_is_refused_before_anything_is_written(tmp_path
     assert not (tmp_path / "frames").exists()
     ctx = EvalContext("frames", out_dir=tmp_path, frames=(0,))  # the frame it has: written
     assert ExportFrames().compute(part, ctx=ctx, **NT.default_params())["files"] == ["frames/frame_0001.png"]
+
+
+def test_a_cel_frame_is_no_larger_than_pillows_filtered_png(tmp_path):
+    """The unfiltered rows lose nothing on flat colours with anti-aliased outlines."""
+    import io
+
+    from PIL import Image
+
+    from hairgraph_nodes.export.frames import png_bytes
+
+    yy, xx = np.mgrid[0:360, 0:640]
+    r = np.hypot(xx - 320.0, yy - 180.0)
+    img = np.empty((360, 640, 3), np.uint8)
+    img[:] = (219, 235, 250)  # background
+    for radius, colour in ((150, (140, 84, 56)), (90, (89, 48, 38))):  # lit and shadow bands
+        cover = np.clip(radius + 0.5 - r, 0.0, 1.0)[..., None]  # anti-aliased edge
+        img[:] = np.round(img * (1 - cover) + np.asarray(colour) * cover).astype(np.uint8)
+    ink = np.clip(1.5 - np.abs(r - 150.0), 0.0, 1.0)[..., None]  # a 3 px outline
+    img[:] = np.round(img * (1 - ink)).astype(np.uint8)
+    data = png_bytes(img)
+    assert np.array_equal(iio.imread(data), img)
+    pil = io.BytesIO()
+    Image.fromarray(img).save(pil, format="PNG", compress_level=3)
+    assert len(data) <= len(pil.getvalue())

@@ -211,9 +211,36 @@ def test_the_same_job_gives_the_same_pixels(scene):
     assert np.array_equal(first, np.concatenate([render_chunk({**jobs[0], **_one(jobs[0], i)}) for i in range(2)]))
 
 
+_PER_DRAWING = ("vertices", "normals", "cam_positions", "cam_targets", "cam_ups", "fov_deg", "head_pose")
+
+
 def _one(job, i):
-    keys = ("vertices", "normals", "cam_positions", "cam_targets", "cam_ups", "fov_deg", "head_pose")
-    return {k: job[k][i : i + 1] for k in keys}
+    return {k: job[k][i : i + 1] for k in _PER_DRAWING}
+
+
+def test_a_turning_head_matches_and_no_drawing_depends_on_the_one_before(model):
+    """The head is drawn once while the camera and its pose stay and copied into each
+    drawing: a turning head, a moving camera and a pose that comes back all give each
+    drawing the pixels it has alone (and the reference's, within the tolerance)."""
+    from scipy.spatial.transform import Rotation
+
+    head, anim, meshes = _scene(model, n=6)  # on twos: drawings 0, 2, 4
+    pose = np.array(anim.head_pose, dtype=np.float64)
+    turn = Rotation.from_euler("y", [[0.0], [0.0], [8.0], [8.0], [16.0], [16.0]], degrees=True).as_matrix()
+    pose[:, :3, :3] = turn @ pose[:, :3, :3]
+    gl, _, jobs = _compare((head, dataclasses.replace(anim, head_pose=pose.astype(np.float32)), meshes))
+    assert len(jobs) == 1 and len(gl) == 3 and not np.array_equal(gl[0], gl[1])
+    job = jobs[0]
+    # a drawing again (its head kept), the first pose after another, the camera moved
+    order = [0, 0, 1, 0, 2, 2]
+    mixed = {**job, **{k: np.asarray(job[k])[order] for k in _PER_DRAWING}}
+    mixed["cam_positions"] = np.array(mixed["cam_positions"])
+    mixed["cam_positions"][5] += [0.03, 0.0, 0.0]
+    got = render_chunk(mixed)
+    alone = [render_chunk({**mixed, **_one(mixed, i)})[0] for i in range(len(order))]
+    assert all(np.array_equal(g, a) for g, a in zip(got, alone))
+    assert np.array_equal(got[1], gl[0]) and np.array_equal(got[3], gl[0]) and np.array_equal(got[4], gl[2])
+    assert not np.array_equal(got[5], got[4])
 
 
 def test_without_gl_the_node_warns_and_draws_with_the_reference(scene, monkeypatch):
