@@ -46,17 +46,21 @@ class ExportFrames:
         missing = frames.not_rendered(wanted)
         if missing:
             raise NodeInputError(f"frames: frame {missing[0]} was not rendered")
-        names = []
-        # zlib lets go of the GIL: the drawings are encoded on every core while the files
-        # are written in order; each drawing once, its held frames reuse the bytes.
-        pool = ThreadPoolExecutor(max_workers=max(1, min(4, os.cpu_count() or 1)))
+        names = [numbered(pattern, first_number + t) for t in wanted]
+        targets = [ctx.output_path(name) for name in names]  # a bad pattern fails before any file
+        # zlib lets go of the GIL: the drawings are encoded on every core, each once (its
+        # held frames reuse the bytes), and each file is written and synced on the pool
+        # as soon as its drawing is encoded (a sync waits on the disk, not the CPU). The
+        # encodes are queued first, so a write never waits on an encode queued behind it.
+        pool = ThreadPoolExecutor(max_workers=max(2, min(4, os.cpu_count() or 1)))
         try:
             encoded = {i: pool.submit(png_bytes, frames.images[i]) for i in dict.fromkeys(shown)}
-            for j, (t, i) in enumerate(zip(wanted, shown)):
-                name = numbered(pattern, first_number + t)
-                ctx.progress(j / max(len(wanted), 1), name)
-                write_bytes(ctx.output_path(name), encoded[i].result())
-                names.append(name)
+            writes = [
+                pool.submit(lambda p, i: write_bytes(p, encoded[i].result()), p, i) for p, i in zip(targets, shown)
+            ]
+            for j, w in enumerate(writes):
+                w.result()
+                ctx.progress((j + 1) / len(writes), names[j])
         finally:
             pool.shutdown(wait=True, cancel_futures=True)
         ctx.progress(1.0)

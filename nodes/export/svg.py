@@ -12,6 +12,8 @@ the page's width x height: the paths lie on the pixels render.toon draws.
 
 from __future__ import annotations
 
+from concurrent.futures import ThreadPoolExecutor
+
 import numpy as np
 
 from hairgraph import In, NodeInputError, Out, Param, node
@@ -27,17 +29,23 @@ def _hex(rgb) -> str:
     return "#{:02x}{:02x}{:02x}".format(*c)
 
 
-def _bezier(uv: np.ndarray) -> str:
-    """(N, 2) points -> SVG cubic segments ('C ...') of the uniform Catmull-Rom curve
-    through them, from the first point (not included) to the last."""
-    p = np.concatenate([2 * uv[:1] - uv[1:2], uv, 2 * uv[-1:] - uv[-2:-1]])  # end tangents by reflection
-    c1 = p[1:-2] + (p[2:-1] - p[:-3]) / 6.0
-    c2 = p[2:-1] - (p[3:] - p[1:-2]) / 6.0
-    # Python floats, formatted row by row: the same text as formatting the numpy scalars,
-    # in half the time (a shot's SVGs are thousands of these)
-    rows = np.concatenate([c1, c2, p[2:-1]], axis=1).tolist()
-    template = "C{:.2f},{:.2f} {:.2f},{:.2f} {:.2f},{:.2f}".format
-    return " ".join(template(*r) for r in rows)
+def _bezier_rows(uv: np.ndarray) -> np.ndarray:
+    """(..., N, 2) points -> (..., N - 1, 6): per segment of the uniform Catmull-Rom curve
+    through them, its cubic Bezier's two control points and its end point (end tangents
+    by reflection)."""
+    p = np.concatenate([2 * uv[..., :1, :] - uv[..., 1:2, :], uv, 2 * uv[..., -1:, :] - uv[..., -2:-1, :]], axis=-2)
+    c1 = p[..., 1:-2, :] + (p[..., 2:-1, :] - p[..., :-3, :]) / 6.0
+    c2 = p[..., 2:-1, :] - (p[..., 3:, :] - p[..., 1:-2, :]) / 6.0
+    return np.concatenate([c1, c2, p[..., 2:-1, :]], axis=-1)
+
+
+def _outline_template(n: int) -> str:
+    """The ``d`` of a lock whose boundaries have ``n`` points each, as a %-template: the
+    left boundary from its root, the right one back from the tip, each as cubic segments.
+    One % over a path's floats writes the same text as formatting them one by one, in a
+    fraction of the time (a shot's SVGs are hundreds of thousands of numbers)."""
+    curve = " ".join(["C%.2f,%.2f %.2f,%.2f %.2f,%.2f"] * (n - 1))
+    return f"M%.2f,%.2f {curve} L%.2f,%.2f {curve} Z"
 
 
 def head_outline(head_world: np.ndarray, camera: Camera):
@@ -54,17 +62,26 @@ def head_outline(head_world: np.ndarray, camera: Camera):
     return float(camera.project(head_world.mean(axis=0))[1]), d
 
 
-def lock_paths(boundary: np.ndarray, camera: Camera, head=None):
+_UNKNOWN = object()
+
+
+def lock_paths(boundary: np.ndarray, camera: Camera, head=None, outline=_UNKNOWN):
     """One frame's lock outlines as SVG path data, far to near.
 
     boundary: (K, N, 2, 3) float world; camera: the page's; head: (V, 3) float posed
-        head vertices or None
+        head vertices or None; outline: ``head_outline(head, camera)`` where the caller
+        has it already (a head and camera that stay: one hull for the shot)
     returns [(k, d)] for the locks wholly in front of the camera, k the lock index (-1:
     the head's silhouette, painted at its centre's depth), d the path's ``d`` (pixels, v down)
     """
     uv, depth = camera.project(boundary)  # (K, N, 2, 2), (K, N, 2)
+    sides = np.stack([uv[:, :, 0], uv[:, ::-1, 1]], axis=1)  # (K, 2, N, 2): left root to tip, right back
+    rows = _bezier_rows(sides).reshape(len(uv), 2, -1)
+    numbers = np.concatenate([sides[:, :, 0], rows], axis=2).reshape(len(uv), -1)  # per side: start, segments
+    template = _outline_template(uv.shape[1])
     keys = list(depth.mean(axis=(1, 2)))
-    outline = head_outline(head, camera) if head is not None else None
+    if outline is _UNKNOWN:
+        outline = head_outline(head, camera) if head is not None else None
     if outline is not None:
         keys.append(outline[0])
     order = np.argsort(-np.asarray(keys), kind="stable")
@@ -75,9 +92,7 @@ def lock_paths(boundary: np.ndarray, camera: Camera, head=None):
             continue
         if depth[k].min() <= Z_NEAR:
             continue
-        left, right = uv[k, :, 0], uv[k, ::-1, 1]
-        d = f"M{left[0, 0]:.2f},{left[0, 1]:.2f} {_bezier(left)} L{right[0, 0]:.2f},{right[0, 1]:.2f} {_bezier(right)} Z"
-        out.append((int(k), d))
+        out.append((int(k), template % tuple(numbers[k].tolist())))
     return out
 
 
@@ -143,25 +158,42 @@ class ExportSvg:
         b = np.asarray(animation.boundary, dtype=np.float64)
         wanted = ctx.shot_frames(t_n).tolist()
         names = [numbered(pattern, first_number + t) for t in wanted]
+        targets = [ctx.output_path(name) for name in names]  # a bad pattern fails before any file
+        colours = {"fill": _hex(fill), "stroke": _hex(stroke), "head_fill": _hex(head_fill)}
         doc, last = b"", None
-        for j, (t, name) in enumerate(zip(wanted, names)):
-            ctx.progress(j / max(len(wanted), 1), name)
-            d = int(animation.drawing[t])
-            if d != last:
-                camera = cams.camera(d, width, height)
-                try:
-                    camera.basis(where=f"the camera at frame {d}")
-                except CameraError as e:
-                    raise NodeInputError(str(e)) from None
-                posed = None
-                if head is not None:
-                    hp = np.asarray(animation.head_pose[d], dtype=np.float64)
-                    posed = np.asarray(head.vertices, dtype=np.float64) @ hp[:3, :3].T + hp[:3, 3]
-                paths = lock_paths(b[d], camera, posed)
-                doc = svg_document(
-                    paths, animation.lock_ids, width, height, _hex(fill), _hex(stroke), stroke_width, _hex(head_fill)
-                )
-                last = d
-            write_bytes(ctx.output_path(name), doc)
+        silhouette = None  # (pose and camera, the head's outline there): one hull while they stay
+        # The files are written (and synced) on two threads while the next documents are
+        # made: a sync waits on the disk, not on the CPU.
+        with ThreadPoolExecutor(max_workers=2) as pool:
+            writes = []
+            try:
+                for j, (t, target) in enumerate(zip(wanted, targets)):
+                    ctx.progress(j / max(len(wanted), 1), names[j])
+                    d = int(animation.drawing[t])
+                    if d != last:
+                        camera = cams.camera(d, width, height)
+                        try:
+                            camera.basis(where=f"the camera at frame {d}")
+                        except CameraError as e:
+                            raise NodeInputError(str(e)) from None
+                        outline = None
+                        if head is not None:
+                            hp = np.asarray(animation.head_pose[d], dtype=np.float64)
+                            seen_as = (hp.tobytes(), camera.gl_pose().tobytes(), camera.focal_pixels())
+                            if silhouette is None or silhouette[0] != seen_as:
+                                posed = np.asarray(head.vertices, dtype=np.float64) @ hp[:3, :3].T + hp[:3, 3]
+                                silhouette = (seen_as, head_outline(posed, camera))
+                            outline = silhouette[1]
+                        paths = lock_paths(b[d], camera, outline=outline)
+                        doc = svg_document(
+                            paths, animation.lock_ids, width, height, stroke_width=stroke_width, **colours
+                        )
+                        last = d
+                    writes.append(pool.submit(write_bytes, target, doc))
+                for w in writes:
+                    w.result()  # the first failure, after the writes under way have ended
+            finally:
+                for w in writes:
+                    w.cancel()
         ctx.progress(1.0)
         return {"files": names}
