@@ -102,8 +102,8 @@ class _Context:
         )
         self._programs: dict = {}
         self._uniforms: dict = {}
-        for name in ("geometry", "edges"):  # compiled now: a shader that fails fails at start
-            self.program(name)
+        for name, defines in (("geometry", (("PAINT", 0),)), ("edges", ())):  # a shader that fails, fails at start
+            self.program(name, defines)
         self.empty_vao = GL.glGenVertexArrays(1)
 
     def _program(self, vert: str, frag: str) -> int:
@@ -128,15 +128,18 @@ class _Context:
         return prog
 
     def program(self, name: str, defines: tuple = ()) -> int:
-        """The program of pass ``name`` (``toon_<name>.frag``) with ``defines`` ((NAME, value)
-        pairs) put after its #version line, compiled on first use."""
+        """The program of pass ``name`` (``toon_<name>.frag`` and its vertex shader) with
+        ``defines`` ((NAME, value) pairs) put after each #version line, compiled on first use."""
         key = (name, defines)
         if key not in self._programs:
             vert = _source("toon_geometry.vert" if name == "geometry" else "toon_fullscreen.vert")
             frag = _source(f"toon_{name}.frag")
-            head, _, body = frag.partition("\n")
-            frag = "\n".join([head, *(f"#define {k} {v}" for k, v in defines), body])
-            self._programs[key] = self._program(vert, frag)
+
+            def defined(src: str) -> str:
+                head, _, body = src.partition("\n")
+                return "\n".join([head, *(f"#define {k} {v}" for k, v in defines), body])
+
+            self._programs[key] = self._program(defined(vert), defined(frag))
         return self._programs[key]
 
     def use(self, name: str, defines: tuple = ()) -> int:
@@ -520,6 +523,38 @@ class ToonGL:
             GL.glClearBufferfv(GL.GL_COLOR, i, np.zeros(4, dtype=np.float32))
         GL.glClearBufferfv(GL.GL_DEPTH, 0, np.ones(1, dtype=np.float32))
 
+    def _use_geometry(self, paint: int, proj: np.ndarray, scene: dict) -> None:
+        """Bind the geometry pass's program for ``paint`` (0: the palette only; 1, 2: the
+        head's texture or vertex colours, ``#define PAINT``: a lock draw interpolates no
+        colours it never uses) with the projection ``proj`` and the drawing's ``scene``
+        (view, head_pose, normal_m, to_light, cam_pos)."""
+        ctx, GL, style = self.ctx, self.ctx.GL, self.style
+        prog = ctx.use("geometry", (("PAINT", int(paint)),))
+        f32 = np.float32  # constants as numpy makes them from the reference's Python floats
+
+        def matrix(name, m):
+            fn = GL.glUniformMatrix4fv if len(m) == 4 else GL.glUniformMatrix3fv
+            fn(ctx.loc(prog, name), 1, GL.GL_TRUE, np.asarray(m, dtype=f32))
+
+        matrix("P", proj)
+        matrix("V", scene["view"])
+        matrix("head_pose", scene["head_pose"])
+        matrix("head_normal_m", scene["normal_m"])
+        GL.glUniform3fv(ctx.loc(prog, "to_light"), 1, np.asarray(scene["to_light"], dtype=f32))
+        GL.glUniform3fv(ctx.loc(prog, "cam_pos"), 1, np.asarray(scene["cam_pos"], dtype=f32))
+        textures = [("palette_tex", self.tex_palette)]
+        if paint == 1:
+            textures.append(("head_texture", self.tex_head_paint))
+        self._bind(prog, tuple(textures))
+        GL.glUniform1i(ctx.loc(prog, "bands"), int(style.bands))
+        GL.glUniform1i(ctx.loc(prog, "specular"), int(bool(style.specular)))
+        GL.glUniform1f(ctx.loc(prog, "code_scale"), f32(2.0 / 255.0))
+        GL.glUniform1f(ctx.loc(prog, "highlight_scale"), f32(1.0 / 255.0))
+        GL.glUniform1f(ctx.loc(prog, "shadow_threshold"), f32(style.shadow_threshold))
+        GL.glUniform1f(ctx.loc(prog, "deep_threshold"), f32(style.deep_threshold))
+        GL.glUniform1f(ctx.loc(prog, "highlight_threshold"), f32(1.0 - style.specular_width))
+        GL.glUniform3fv(ctx.loc(prog, "tone_factors"), 4, head_tone_factors(style).astype(f32))
+
     @staticmethod
     def _projection(camera: Camera, r0: int, c0: int, rows: int, cols: int) -> np.ndarray:
         """(4, 4) float64: the full frame's pinhole with its principal point shifted into
@@ -594,28 +629,10 @@ class ToonGL:
         GL.glEnable(GL.GL_DEPTH_TEST)
         GL.glDepthMask(GL.GL_TRUE)
         GL.glDepthFunc(GL.GL_LESS)
-        prog = ctx.use("geometry")
-
-        def set_projection(proj: np.ndarray) -> None:
-            GL.glUniformMatrix4fv(ctx.loc(prog, "P"), 1, GL.GL_TRUE, proj.astype(np.float32))
-
-        GL.glUniformMatrix4fv(ctx.loc(prog, "V"), 1, GL.GL_TRUE, view.astype(np.float32))
-        GL.glUniformMatrix4fv(ctx.loc(prog, "head_pose"), 1, GL.GL_TRUE, hp.astype(np.float32))
-        GL.glUniformMatrix3fv(ctx.loc(prog, "head_normal_m"), 1, GL.GL_TRUE, normal_m.astype(np.float32))
-        GL.glUniform3fv(ctx.loc(prog, "to_light"), 1, to_light.astype(np.float32))
-        GL.glUniform3fv(ctx.loc(prog, "cam_pos"), 1, pose[:3, 3].astype(np.float32))
-        GL.glUniform1i(ctx.loc(prog, "paint"), self.paint)
-        self._bind(prog, (("head_texture", self.tex_head_paint or 0), ("palette_tex", self.tex_palette)))
-        f32 = np.float32  # constants as numpy makes them from the reference's Python floats
-        GL.glUniform1i(ctx.loc(prog, "bands"), int(style.bands))
-        GL.glUniform1i(ctx.loc(prog, "specular"), int(bool(style.specular)))
-        GL.glUniform1f(ctx.loc(prog, "code_scale"), f32(2.0 / 255.0))
-        GL.glUniform1f(ctx.loc(prog, "highlight_scale"), f32(1.0 / 255.0))
-        GL.glUniform1f(ctx.loc(prog, "shadow_threshold"), f32(style.shadow_threshold))
-        GL.glUniform1f(ctx.loc(prog, "deep_threshold"), f32(style.deep_threshold))
-        GL.glUniform1f(ctx.loc(prog, "highlight_threshold"), f32(1.0 - style.specular_width))
-        GL.glUniform3fv(ctx.loc(prog, "tone_factors"), 4, head_tone_factors(style).astype(np.float32))
-        layer = self._head_layer(camera, hp, set_projection) if self._head_points is not None else None
+        scene = {"view": view, "head_pose": hp, "normal_m": normal_m, "to_light": to_light, "cam_pos": pose[:3, 3]}
+        layer = None
+        if self._head_points is not None:
+            layer = self._head_layer(camera, hp, lambda proj: self._use_geometry(self.paint, proj, scene))
         GL.glBindFramebuffer(GL.GL_FRAMEBUFFER, t["fb_geometry"])
         self._clear_geometry()
         if layer is not None:
@@ -623,7 +640,7 @@ class ToonGL:
         GL.glViewport(0, 0, cols, rows)
         GL.glScissor(0, 0, cols, rows)  # the passes touch the window only
         GL.glEnable(GL.GL_SCISSOR_TEST)
-        set_projection(self._projection(camera, r0, c0, rows, cols))
+        self._use_geometry(0, self._projection(camera, r0, c0, rows, cols), scene)  # locks: no head paint
         GL.glBindVertexArray(self.vao)
         GL.glDrawElements(GL.GL_TRIANGLES, self.n_lock_indices, GL.GL_UNSIGNED_INT, ctypes.c_void_p(0))
         GL.glDisable(GL.GL_DEPTH_TEST)

@@ -8,11 +8,13 @@
 // toned. And, for the outline flags, the id with the inverse depth.
 
 in vec4 v_code;
+// PAINT (#defined): 0 the palette only, 1 the head's texture through uv, 2 its vertex colours
+#if PAINT == 1
 in vec2 v_uv;
-in vec4 v_colour;
-
-uniform int paint;  // 0: none, 1: texture through uv, 2: vertex colours
 uniform sampler2D head_texture;
+#elif PAINT == 2
+in vec4 v_colour;
+#endif
 uniform sampler2D palette_tex;  // 4 x 256 RGBA8: (tone slot, id)
 uniform int bands;
 uniform bool specular;
@@ -60,13 +62,19 @@ void main() {
     // The id is one per triangle, and a 2x2 quad of fragments is one triangle's: the
     // branch is uniform over each quad, so the texture's implicit derivatives (its mip
     // level) are those of the reference's head-only pass, and lock fragments skip it.
-    if (paint != 0 && (id == HEAD_ID || id == SCALP_ID)) {
-        vec4 own = paint == 1 ? texture(head_texture, v_uv) : v_colour;
+#if PAINT != 0
+    if (id == HEAD_ID || id == SCALP_ID) {
+#if PAINT == 1
+        vec4 own = texture(head_texture, v_uv);
+#else
+        vec4 own = v_colour;
+#endif
         if (id == HEAD_ID) {  // (the scalp keeps the hair's shadow tones)
             vec3 hc = floor(clamp(own.rgb, 0.0, 1.0) * 255.0 + 0.5);  // as its RGBA8 render quantises it
             precise vec3 lit = hc * tone_factors[tone];
             rgb = clamp(roundEven(lit), 0.0, 255.0);
         }
     }
+#endif
     out_colour = vec4(rgb / 255.0, 1.0);
 }

@@ -19,8 +19,13 @@ uniform vec3 to_light;  // world, unit
 uniform vec3 cam_pos;  // world
 
 out vec4 v_code;  // N.L code, highlight code, id / 255, 1
+// PAINT (#defined): 0 the palette only (every lock draw), 1 the head's texture through
+// uv, 2 its vertex colours; only what the variant uses is interpolated
+#if PAINT == 1
 out vec2 v_uv;
+#elif PAINT == 2
 out vec4 v_colour;
+#endif
 
 vec3 unit(vec3 v) {
     float n = length(v);
@@ -39,7 +44,10 @@ void main() {
         hl = 1.0 - abs(dot(tangent, h));
     }
     v_code = vec4(clamp(0.5 * (n_dot_l + 1.0), 0.0, 1.0), clamp(hl, 0.0, 1.0), object_id / 255.0, 1.0);
+#if PAINT == 1
     v_uv = uv;
+#elif PAINT == 2
     v_colour = colour;
+#endif
     gl_Position = P * V * vec4(p, 1.0);
 }
