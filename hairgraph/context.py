@@ -78,6 +78,12 @@ class EvalContext:
             self._on_warning(self.node_id, message)
 
     # chunked work -------------------------------------------------------------------
+    @property
+    def chunks_run_here(self) -> bool:
+        """Whether ``map`` runs chunks in this process (no cluster): a chunk may then
+        write straight into the node's own output arrays instead of returning a copy."""
+        return self._executor is None or self._executor.name == "local"
+
     def map(
         self, fn: Callable, items, *, label: str = "chunks", message: str = "", on_result: Callable | None = None
     ) -> list:

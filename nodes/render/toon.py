@@ -354,24 +354,39 @@ class Toon:
             for c in chunks
         ]
 
-        def keep(j: int, part: np.ndarray) -> None:  # as each chunk finishes: a cancel loses only those in flight
-            for i, image in zip(chunks[j], part):
-                stacked[i] = image
-                if ctx is not None:
-                    ctx.store_piece(digests[i], image)
+        # In this process a chunk draws straight into the output (a cluster's chunks come
+        # back as arrays): fresh memory is slow to touch on a virtual machine, and a
+        # shot's drawings are hundreds of MB.
+        here = ctx is None or ctx.chunks_run_here
+        views = [[stacked[i] for i in c] for c in chunks] if here else None
 
-        if ctx is not None:
+        def keep(j: int, part) -> None:  # as each chunk finishes: a cancel loses only those in flight
+            for i, image in zip(chunks[j], part):
+                if not here:
+                    stacked[i] = image
+                if ctx is not None:
+                    ctx.store_piece(digests[i], stacked[i])
+
+        if ctx is None:
+            for j, job in enumerate(jobs):
+                keep(j, render_chunk(job, out=views[j]))
+        else:
             why = unavailable(style, s, h, w)
             if why is not None and jobs:
                 ctx.warn(
                     f"the GL renderer cannot start here ({why}): drawing with the numpy reference, several times slower"
                 )
-            ctx.map(
-                render_chunk, jobs, label="drawings", message=f"{len(todo)} of {len(uniq)} drawings", on_result=keep
-            )
-        else:
-            for j, job in enumerate(jobs):
-                keep(j, render_chunk(job))
+            message = f"{len(todo)} of {len(uniq)} drawings"
+            if here:  # the chunks by number, each with its views of the output
+                ctx.map(
+                    lambda j: render_chunk(jobs[j], out=views[j]),
+                    range(len(jobs)),
+                    label="drawings",
+                    message=message,
+                    on_result=keep,
+                )
+            else:
+                ctx.map(render_chunk, jobs, label="drawings", message=message, on_result=keep)
         return {"frames": Frames(images=stacked, frame_image=frame_image.astype(np.int32), fps=float(animation.fps))}
 
 
@@ -416,7 +431,7 @@ def _drawing_digest(shot: bytes, meshes: ThicknessMeshes, row: int, cams, head_p
     return h.hexdigest()
 
 
-def render_chunk(job: dict) -> np.ndarray:
+def render_chunk(job: dict, out: list | None = None):
     """Render one chunk of drawings (module-level, so a Dask worker can run it) with the
     GL renderer, or with the numpy reference where it cannot start (same job, same
     output, pixels within the tolerance tests/nodes/render/test_toon_gl.py states; the
@@ -427,6 +442,7 @@ def render_chunk(job: dict) -> np.ndarray:
         style, palette, background, sides, faces, lock_ids, head_vertices, head_normals,
         head_ids, head_paint (None, or ``HeadPaint``'s arguments: the head's own colours
         per face corner)
+    out: N (height, width, 3) uint8 arrays to draw into (then returned), or None
     returns: (N, height, width, 3) uint8, the same pixels whichever process of one machine renders them
     """
     w, h, s = job["width"], job["height"], job["supersample"]
@@ -448,9 +464,9 @@ def render_chunk(job: dict) -> np.ndarray:
             job.get("head_paint") if hv is not None else None,
         )
     except GLUnavailable:
-        return render_chunk_reference(job)
+        return render_chunk_reference(job, out)
     n = len(job["fov_deg"])
-    images = np.empty((n, h, w, 3), dtype=np.uint8)
+    images = np.empty((n, h, w, 3), dtype=np.uint8) if out is None else out
     try:
         for i in range(n):
             fov = float(job["fov_deg"][i])
@@ -462,15 +478,15 @@ def render_chunk(job: dict) -> np.ndarray:
     return images
 
 
-def render_chunk_reference(job: dict) -> np.ndarray:
+def render_chunk_reference(job: dict, out: list | None = None):
     """``render_chunk`` by the numpy reference: pyrender FLAT renders of the code
     colours (and of the head's own colours) shaded by ``_toon.shade``. Same job, same
-    output shape; several times slower."""
+    ``out``, same output shape; several times slower."""
     w, h, s, style = job["width"], job["height"], job["supersample"], job["style"]
     hv, hn = job["head_vertices"], job["head_normals"]
     paint = HeadPaint(**job["head_paint"]) if job.get("head_paint") and hv is not None else None
     n = len(job["fov_deg"])
-    images = np.empty((n, h, w, 3), dtype=np.uint8)
+    images = np.empty((n, h, w, 3), dtype=np.uint8) if out is None else out
     light = np.asarray(style.light, dtype=np.float64)
     renderer = CodeRenderer(w * s, h * s)
     try:
@@ -499,14 +515,14 @@ def render_chunk_reference(job: dict) -> np.ndarray:
             pos = np.concatenate(positions).astype(np.float32)
             win = window(pos, camera, pad=max(line_radii(style, s, h)) + 4, align=s)
             if win[2] == 0:
-                images[i] = job["background"]
+                images[i][...] = job["background"]
                 continue
             code, depth = renderer.render(pos, np.concatenate(codes), job["faces"], camera, win)
             head_colour = None
             if paint is not None and (code[..., 2] == HEAD_ID).any():
                 head_faces = np.arange(len(hv), dtype=np.int32).reshape(-1, 3)  # one vertex per corner
                 head_colour = renderer.render_head_colour(pos[-len(hv) :], head_faces, camera, win, paint)
-            images[i] = shade(code, depth, win[:2], job["palette"], style, job["background"], s, head_colour)
+            images[i][...] = shade(code, depth, win[:2], job["palette"], style, job["background"], s, head_colour)
     finally:
         renderer.close()
     return images

@@ -66,7 +66,10 @@ pytestmark = pytest.mark.skipif(
 
 
 class _Capture(EvalContext):
-    """Runs the node's chunks with the reference and keeps the jobs."""
+    """Runs the node's chunks with the reference and keeps the jobs (handed over as a
+    cluster's would be, so they are whole jobs)."""
+
+    chunks_run_here = False
 
     def map(self, fn, items, on_result=None, **kw):
         self.jobs = list(items)
@@ -205,7 +208,12 @@ def test_a_point_behind_the_camera_matches(model):
 
 
 def test_the_same_job_gives_the_same_pixels(scene):
-    _, _, jobs = _frames(scene)
+    gl, _, jobs = _frames(scene)
+    # the node's own run, its chunks drawing straight into its output, as a cluster's returned chunks
+    head, anim, meshes = scene
+    p = {**NT.default_params(), "width": W, "height": H}
+    here = Toon().compute(meshes, anim, head, ctx=EvalContext("toon"), **p)["frames"].images
+    assert np.array_equal(here, gl)
     first = render_chunk(jobs[0])
     assert np.array_equal(first, render_chunk(jobs[0]))
     assert np.array_equal(first, np.concatenate([render_chunk({**jobs[0], **_one(jobs[0], i)}) for i in range(2)]))
