@@ -33,6 +33,21 @@ def test_mp4_and_gif_round_trip(tmp_path):
     assert np.array_equal(gif[3][..., :3], fr.frame(3))  # few colours: the shared palette is exact
 
 
+def test_mp4_repeats_held_drawings_at_a_constant_rate_and_pads_odd_sizes(tmp_path):
+    fr = frames(8, on_twos=True, w=63, h=47)
+    run(fr, tmp_path, write_gif=False, fps=30.0)
+    reader = iio2.get_reader(tmp_path / "hair.mp4", format="FFMPEG")
+    try:
+        meta = reader.get_meta_data()
+        assert reader.count_frames() == 8 and meta["size"] == (64, 48) and meta["fps"] == 30.0
+        shown = [reader.get_data(t)[:47, :63].astype(int) for t in range(8)]
+    finally:
+        reader.close()
+    for t in range(8):  # each frame shows its drawing (a held one twice), lossy but close
+        assert np.abs(shown[t] - fr.frame(t)).mean() < 4
+    assert np.abs(shown[0] - shown[2]).mean() > 4 * np.abs(shown[0] - shown[1]).mean()
+
+
 def test_gif_holds_drawings_on_twos_and_keeps_time(tmp_path):
     fr = frames(8, on_twos=True, w=96, h=64)
     run(fr, tmp_path, write_mp4=False, gif_width=48)
