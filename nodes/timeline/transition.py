@@ -75,7 +75,14 @@ def assemble(units: DeformedUnits, n_frames: int, cs: list[float], rate: float =
 
     pa, ba = sample(a)
     pb, bb = sample(b)
-    pts, bnd = blend_poses(pa, pb, ba, bb, np.broadcast_to(w[:, None], (n_frames, K)))
+    # Blended only where the weight is not 0 (the key frames, the frames outside the
+    # transitions keep their unit's poses exactly, not as rebuilt by a blend)
+    pts, bnd = pa.astype(np.float64), ba.astype(np.float64)
+    mix = np.flatnonzero(w > 0)
+    if len(mix):
+        pts[mix], bnd[mix] = blend_poses(
+            pa[mix], pb[mix], ba[mix], bb[mix], np.broadcast_to(w[mix, None], (len(mix), K))
+        )
     lead_a = np.clip(np.rint(units.key_offset[a, 0] + rate * (t - kf[a])).astype(np.int64), 0, F - 1)
     lead_b = np.clip(np.rint(units.key_offset[b, 0] + rate * (t - kf[b])).astype(np.int64), 0, F - 1)
     head = blend_head(units.head_pose[a, lead_a], units.head_pose[b, lead_b], w)
@@ -113,15 +120,17 @@ def settle(
     t = np.arange(n_frames)
     tau = np.clip((t - start) / float(settle_frames), 0.0, 1.0)
     w = np.where(t > start, transition_s(tau, c), 0.0)
-    if not np.any(w > 0):
+    mix = np.flatnonzero(w > 0)  # the settling frames; the others are left exactly as they are
+    if not len(mix):
         return pts, bnd, head
     rest_p, rest_b = rest_pose(model)
-    K = pts.shape[1]
+    K, n = pts.shape[1], len(mix)
     # the style rides on the head where the last unit left it (a head move stays made)
-    R, p = head[:, None, None, :3, :3], head[:, None, None, :3, 3]
-    rp = np.einsum("tkjab,kjb->tkja", np.broadcast_to(R, (n_frames, K, 1, 3, 3)), rest_p) + p
-    rb = np.einsum("tkjab,kjsb->tkjsa", np.broadcast_to(R, (n_frames, K, 1, 3, 3)), rest_b) + p[..., None, :]
-    pts2, bnd2 = blend_poses(pts, rp, bnd, rb, np.broadcast_to(w[:, None], (n_frames, K)))
+    R, p = head[mix, None, None, :3, :3], head[mix, None, None, :3, 3]
+    rp = np.einsum("tkjab,kjb->tkja", np.broadcast_to(R, (n, K, 1, 3, 3)), rest_p) + p
+    rb = np.einsum("tkjab,kjsb->tkjsa", np.broadcast_to(R, (n, K, 1, 3, 3)), rest_b) + p[..., None, :]
+    pts2, bnd2 = np.array(pts, dtype=np.float64), np.array(bnd, dtype=np.float64)
+    pts2[mix], bnd2[mix] = blend_poses(pts[mix], rp, bnd[mix], rb, np.broadcast_to(w[mix, None], (n, K)))
     return pts2, bnd2, head
 
 

@@ -167,3 +167,24 @@ def test_blends_stay_outside_the_colliders_and_keys_stay_put():
     assert d.min() > 0.001 - 1e-5  # poses made without the simulation keep 1 mm
     assert np.allclose(np.linalg.norm(np.diff(kept, axis=2), axis=-1), 0.01, rtol=1e-6)
     assert np.array_equal(kept[[10, 30]], free[[10, 30]])  # the key frames (outside already) untouched
+
+
+def test_key_frames_and_held_frames_are_the_units_poses_exactly():
+    """Only frames with a blend weight go through the blend: each key frame is its unit's
+    matched pose bit for bit, and the frames before the settling are left as they are."""
+    from hairgraph_nodes.timeline.transition import assemble, settle
+
+    u = units()
+    pts, bnd, head = assemble(u, 60, [1.0])
+    for m, key in enumerate(u.key_frames):  # per lock, the unit frame matched to the key
+        for k in range(2):
+            assert np.array_equal(pts[key, k], u.points[m, u.key_offset[m, k], k])
+            assert np.array_equal(bnd[key, k], u.boundary[m, u.key_offset[m, k], k])
+    for t in range(10):  # before the first key: its unit, from its first frame on
+        for k in range(2):
+            assert np.array_equal(pts[t, k], u.points[0, max(0, u.key_offset[0, k] + t - 10), k])
+    settled, _, _ = settle(pts, bnd, head, u, Model(), 60, 10, 1.0)
+    start = 30 + 2  # the last unit (key offsets 0 and 2, 3 frames) has played out 2 frames after its key
+    assert np.array_equal(settled[: start + 1], pts[: start + 1])
+    assert not np.allclose(settled[start + 1], pts[start + 1])
+    assert np.allclose(angle(settled[start + 10 :]), -np.pi / 2)  # the style: hanging straight down
