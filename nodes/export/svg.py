@@ -191,7 +191,7 @@ class ExportSvg:
                         last = d
                     writes.append(pool.submit(write_bytes, target, doc))
                 for w in writes:
-                    w.result()  # the first failure, after the writes under way have ended
+                    w.result()  # a failed write raises here; the writes not yet started are cancelled
             finally:
                 for w in writes:
                     w.cancel()

@@ -10,10 +10,11 @@ geometry pass (``toon_geometry.vert``/``.frag``: N.L and the highlight term per 
 from normals, tangents, light and camera, quantised per pixel to the reference's 8-bit
 codes, then the tone band and the palette's colour or the head's own colour toned; the
 ids; the inverse depth; the head is drawn alone into a layer of its own, kept while the
-camera and its pose stay, and copied in before the locks are drawn), the outline flags (``toon_edges.frag``: id changes,
-inverse-depth kinks), the rows' half of the round dilation (``toon_dilate.frag``) and,
-at the output size, the background, the dilation's columns, the ink and the box filter
-with the reference's integer rounding (``toon_resolve.frag``). No multisampling: the
+camera and its pose stay, and copied in before the locks are drawn), the outline flags
+(``toon_edges.frag``: id changes, inverse-depth kinks), the rows' half of the round
+dilation (``toon_dilate.frag``) and, at the output size, the background, the dilation's
+columns, the ink and the box filter with the reference's integer rounding
+(``toon_resolve.frag``). No multisampling: the
 supersampling is the anti-aliasing and the ids stay exact (the reference's multisampled
 code render blends ids at object edges, which widens some of its lines a little: see
 tests/nodes/render/test_toon_gl.py). The camera is the project's pinhole, as
@@ -515,7 +516,7 @@ class ToonGL:
     def _clear_geometry(self) -> None:
         """Clear the bound geometry framebuffer whole: colour and surface to 0, depth to 1.
         Whole, with no scissor: Mesa clears a scissored part by drawing a quad per buffer
-        (a fifth of a drawing's time on llvmpipe), the whole of it by a clear value per
+        (an eighth of a drawing's time on llvmpipe), the whole of it by a clear value per
         tile, applied as each tile is drawn."""
         GL = self.ctx.GL
         GL.glDisable(GL.GL_SCISSOR_TEST)
