@@ -449,15 +449,15 @@ class ToonGL:
             GL.glBindTexture(GL.GL_TEXTURE_2D, tex)
             GL.glUniform1i(ctx.loc(prog, name), i)
 
-    def _head_layer(self, camera: Camera, hp: np.ndarray, uniforms) -> dict | None:
+    def _head_layer(self, camera: Camera, pose: np.ndarray, hp: np.ndarray, uniforms) -> dict | None:
         """The head drawn alone by the geometry pass into a framebuffer of its own, over
         its own window of the frame, or None when it is outside the frame. Drawn again
         only when the camera or the head's pose changes: in a shot with a still head the
         head is rasterised once a chunk, not once a drawing. Every drawing copies it in
         (the same path whether it was drawn now or before), so a drawing's pixels never
         depend on the drawings rendered before it. ``uniforms(proj)`` sets the geometry
-        program's uniforms for a window's projection."""
-        key = (camera.gl_pose().tobytes(), camera.focal_pixels(), camera.width, camera.height, hp.tobytes())
+        program's uniforms for a window's projection; pose: the camera's ``gl_pose()``."""
+        key = (pose.tobytes(), camera.focal_pixels(), camera.width, camera.height, hp.tobytes())
         if self._layer.get("key") == key:
             return self._layer if self._layer["rows"] else None
         GL = self.ctx.GL
@@ -633,7 +633,7 @@ class ToonGL:
         scene = {"view": view, "head_pose": hp, "normal_m": normal_m, "to_light": to_light, "cam_pos": pose[:3, 3]}
         layer = None
         if self._head_points is not None:
-            layer = self._head_layer(camera, hp, lambda proj: self._use_geometry(self.paint, proj, scene))
+            layer = self._head_layer(camera, pose, hp, lambda proj: self._use_geometry(self.paint, proj, scene))
         GL.glBindFramebuffer(GL.GL_FRAMEBUFFER, t["fb_geometry"])
         self._clear_geometry()
         if layer is not None:

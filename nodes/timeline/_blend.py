@@ -81,6 +81,18 @@ def blend_poses(pa, pb, ba, bb, w):
     return pts, bnd
 
 
+def blend_frames(pa, ba, pb, bb, w, frames):
+    """Poses a (T, K, L+1, 3) centerlines and (T, K, L+1, 2, 3) boundaries, the shot
+    frames ``frames`` ((N,) int) blended toward b (pb, bb: those N frames only) by w
+    ((N,) weights) with ``blend_poses``; every other frame is a's pose exactly (float64),
+    not as a blend with weight 0 would rebuild it. -> (points, boundary) float64."""
+    pts, bnd = np.array(pa, dtype=np.float64), np.array(ba, dtype=np.float64)
+    if len(frames):
+        weights = np.broadcast_to(np.asarray(w, np.float64)[:, None], (len(frames), pts.shape[1]))
+        pts[frames], bnd[frames] = blend_poses(pts[frames], pb, bnd[frames], bb, weights)
+    return pts, bnd
+
+
 def blend_head(ha: np.ndarray, hb: np.ndarray, w: np.ndarray) -> np.ndarray:
     """(T, 4, 4) rigid transforms a, b and (T,) weights -> (T, 4, 4) float64."""
     ha, hb = np.asarray(ha, np.float64), np.asarray(hb, np.float64)

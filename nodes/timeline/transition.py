@@ -25,7 +25,7 @@ from hairgraph.types import Animation, CameraTrack, HairModel
 from hairgraph.types.sketch import DeformedUnits
 
 from ..common.colliders import keep_poses_outside, pose_clearance
-from ._blend import blend_head, blend_poses, transition_s
+from ._blend import blend_frames, blend_head, blend_poses, transition_s
 
 
 def shot_weights(key_frames: np.ndarray, n_frames: int, cs: list[float]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -75,14 +75,10 @@ def assemble(units: DeformedUnits, n_frames: int, cs: list[float], rate: float =
 
     pa, ba = sample(a)
     pb, bb = sample(b)
-    # Blended only where the weight is not 0 (the key frames, the frames outside the
-    # transitions keep their unit's poses exactly, not as rebuilt by a blend)
-    pts, bnd = pa.astype(np.float64), ba.astype(np.float64)
+    # blended only where the weight is not 0: the key frames and the frames outside the
+    # transitions keep their units' poses exactly
     mix = np.flatnonzero(w > 0)
-    if len(mix):
-        pts[mix], bnd[mix] = blend_poses(
-            pa[mix], pb[mix], ba[mix], bb[mix], np.broadcast_to(w[mix, None], (len(mix), K))
-        )
+    pts, bnd = blend_frames(pa, ba, pb[mix], bb[mix], w[mix], mix)
     lead_a = np.clip(np.rint(units.key_offset[a, 0] + rate * (t - kf[a])).astype(np.int64), 0, F - 1)
     lead_b = np.clip(np.rint(units.key_offset[b, 0] + rate * (t - kf[b])).astype(np.int64), 0, F - 1)
     head = blend_head(units.head_pose[a, lead_a], units.head_pose[b, lead_b], w)
@@ -129,8 +125,7 @@ def settle(
     R, p = head[mix, None, None, :3, :3], head[mix, None, None, :3, 3]
     rp = np.einsum("tkjab,kjb->tkja", np.broadcast_to(R, (n, K, 1, 3, 3)), rest_p) + p
     rb = np.einsum("tkjab,kjsb->tkjsa", np.broadcast_to(R, (n, K, 1, 3, 3)), rest_b) + p[..., None, :]
-    pts2, bnd2 = np.array(pts, dtype=np.float64), np.array(bnd, dtype=np.float64)
-    pts2[mix], bnd2[mix] = blend_poses(pts[mix], rp, bnd[mix], rb, np.broadcast_to(w[mix, None], (n, K)))
+    pts2, bnd2 = blend_frames(pts, bnd, rp, rb, w[mix], mix)
     return pts2, bnd2, head
 
 
