@@ -160,40 +160,44 @@ class ExportSvg:
         names = [numbered(pattern, first_number + t) for t in wanted]
         targets = [ctx.output_path(name) for name in names]  # a bad pattern fails before any file
         colours = {"fill": _hex(fill), "stroke": _hex(stroke), "head_fill": _hex(head_fill)}
+        page = {"width": width, "height": height, "stroke_width": stroke_width, **colours}
+        silhouette: dict = {}  # the head's outline for the last pose and camera: one hull while they stay
         doc, last = b"", None
-        silhouette = None  # (pose and camera, the head's outline there): one hull while they stay
         # The files are written (and synced) on two threads while the next documents are
         # made: a sync waits on the disk, not on the CPU.
-        with ThreadPoolExecutor(max_workers=2) as pool:
+        pool = ThreadPoolExecutor(max_workers=2)
+        try:
             writes = []
-            try:
-                for j, (t, target) in enumerate(zip(wanted, targets)):
-                    ctx.progress(j / max(len(wanted), 1), names[j])
-                    d = int(animation.drawing[t])
-                    if d != last:
-                        camera = cams.camera(d, width, height)
-                        try:
-                            camera.basis(where=f"the camera at frame {d}")
-                        except CameraError as e:
-                            raise NodeInputError(str(e)) from None
-                        outline = None
-                        if head is not None:
-                            hp = np.asarray(animation.head_pose[d], dtype=np.float64)
-                            seen_as = (hp.tobytes(), camera.gl_pose().tobytes(), camera.focal_pixels())
-                            if silhouette is None or silhouette[0] != seen_as:
-                                posed = np.asarray(head.vertices, dtype=np.float64) @ hp[:3, :3].T + hp[:3, 3]
-                                silhouette = (seen_as, head_outline(posed, camera))
-                            outline = silhouette[1]
-                        paths = lock_paths(b[d], camera, outline=outline)
-                        doc = svg_document(
-                            paths, animation.lock_ids, width, height, stroke_width=stroke_width, **colours
-                        )
-                        last = d
-                    writes.append(pool.submit(write_bytes, target, doc))
-                for w in writes:
-                    w.result()  # a failed write raises here; the writes not yet started are cancelled
-            finally:
-                for w in writes:
-                    w.cancel()
+            for j, (t, target) in enumerate(zip(wanted, targets)):
+                ctx.progress(j / max(len(wanted), 1), names[j])
+                d = int(animation.drawing[t])
+                if d != last:
+                    doc, last = _drawing_document(animation, head, b, d, silhouette, page), d
+                writes.append(pool.submit(write_bytes, target, doc))
+            for w in writes:
+                w.result()  # a failed write raises here
+        finally:
+            pool.shutdown(wait=True, cancel_futures=True)  # the writes not yet started are dropped
         ctx.progress(1.0)
         return {"files": names}
+
+
+def _drawing_document(animation: Animation, head, boundary: np.ndarray, d: int, silhouette: dict, page: dict) -> bytes:
+    """The SVG of drawing ``d``. boundary: (T, K, N, 2, 3) float64 world; silhouette: the
+    head's last outline, {"seen_as": (pose, camera), "outline": ...}, reused while they
+    stay and replaced when they change; page: width, height, stroke_width and the colours."""
+    camera = animation.camera.camera(d, page["width"], page["height"])
+    try:
+        camera.basis(where=f"the camera at frame {d}")
+    except CameraError as e:
+        raise NodeInputError(str(e)) from None
+    outline = None
+    if head is not None:
+        hp = np.asarray(animation.head_pose[d], dtype=np.float64)
+        seen_as = (hp.tobytes(), camera.gl_pose().tobytes(), camera.focal_pixels())
+        if silhouette.get("seen_as") != seen_as:
+            posed = np.asarray(head.vertices, dtype=np.float64) @ hp[:3, :3].T + hp[:3, 3]
+            silhouette.update(seen_as=seen_as, outline=head_outline(posed, camera))
+        outline = silhouette["outline"]
+    paths = lock_paths(boundary[d], camera, outline=outline)
+    return svg_document(paths, animation.lock_ids, **page)
