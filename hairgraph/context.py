@@ -85,13 +85,23 @@ class EvalContext:
         return self._executor is None or self._executor.name == "local"
 
     def map(
-        self, fn: Callable, items, *, label: str = "chunks", message: str = "", on_result: Callable | None = None
+        self,
+        fn: Callable,
+        items,
+        *,
+        label: str = "chunks",
+        message: str = "",
+        on_result: Callable | None = None,
+        local_pool=None,
     ) -> list:
         """``[fn(item) for item in items]``, run where the evaluation's executor says (here,
         or as tasks on a Dask cluster), with progress as chunks finish. ``fn`` must be a
         module-level function of plain data: each chunk gives the same bits anywhere.
-        ``on_result(i, value)`` is called as each chunk finishes (keep its pieces at once:
-        a cancelled evaluation then loses only the chunks in flight)."""
+        ``on_result(i, value)`` is called, on this thread and in chunk order, as each chunk
+        finishes (keep its pieces at once: a cancelled evaluation then loses only the
+        chunks in flight). ``local_pool``: a ``concurrent.futures.Executor`` the chunks
+        run on, several at once, when they run in this process (None: one after another
+        on this thread); a cluster ignores it."""
         from .distributed import LocalExecutor, chunk_keys
 
         items = list(items)
@@ -109,7 +119,8 @@ class EvalContext:
         # Locally the node's whole output is cached anyway; chunks are cached where they are
         # the unit of work that other machines and later runs can reuse.
         disk = self._disk if executor.name != "local" else None
-        return executor.map(fn, items, keys=keys, disk=disk, on_done=on_done, cancelled=lambda: self.cancelled)
+        extra = {"pool": local_pool} if local_pool is not None and executor.name == "local" else {}
+        return executor.map(fn, items, keys=keys, disk=disk, on_done=on_done, cancelled=lambda: self.cancelled, **extra)
 
     # frames ---------------------------------------------------------------------
     def shot_frames(self, n_frames: int):

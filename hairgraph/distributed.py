@@ -14,6 +14,8 @@ from __future__ import annotations
 
 import hashlib
 from collections.abc import Callable, Sequence
+from concurrent.futures import Executor, wait
+from concurrent.futures import TimeoutError as FuturesTimeout
 from typing import Any
 
 from .cache import DiskCache
@@ -25,24 +27,59 @@ def chunk_keys(node_key: str, label: str, n: int) -> list[str]:
 
 
 class LocalExecutor:
-    """Chunks run one after another in this process (the default)."""
+    """Chunks run in this process: one after another on the calling thread (the
+    default), or on a pool the node hands over (``pool``: render.toon's GL threads, each
+    drawing with a context of its own), several at once."""
 
     name = "local"
 
     def map(
-        self, fn: Callable, items: Sequence, *, keys: list[str], disk: DiskCache | None, on_done, cancelled
+        self,
+        fn: Callable,
+        items: Sequence,
+        *,
+        keys: list[str],
+        disk: DiskCache | None,
+        on_done,
+        cancelled,
+        pool: Executor | None = None,
     ) -> list:
-        out = []
-        for i, item in enumerate(items):
-            if cancelled():
-                raise Cancelled("cancelled")
+        def one(i: int):
             value = disk.get(keys[i]) if disk is not None else None
             if value is None:
-                value = fn(item)
+                value = fn(items[i])
                 if disk is not None:
                     disk.put(keys[i], value)
-            out.append(value)
-            on_done(i, len(items), value)
+            return value
+
+        items = list(items)
+        out = []
+        if pool is None:
+            for i in range(len(items)):
+                if cancelled():
+                    raise Cancelled("cancelled")
+                out.append(one(i))
+                on_done(i, len(items), out[i])
+            return out
+        # On the pool: results, progress and on_done in chunk order, on this thread; a
+        # cancel or a failing chunk drops the chunks not started and waits for those
+        # running (which may be writing into the node's arrays) before it returns.
+        futures = [pool.submit(one, i) for i in range(len(items))]
+        try:
+            for i, future in enumerate(futures):
+                while True:
+                    if cancelled():
+                        raise Cancelled("cancelled")
+                    try:
+                        out.append(future.result(timeout=0.05))
+                        break
+                    except FuturesTimeout:
+                        continue
+                on_done(i, len(items), out[i])
+        finally:
+            for future in futures:
+                future.cancel()
+            wait(futures)
         return out
 
     def close(self) -> None:

@@ -28,6 +28,7 @@ import ctypes
 import math
 import os
 import threading
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -57,7 +58,7 @@ class _Context:
     context (kept between chunks, so shaders compile once per thread) with them.
     """
 
-    def __init__(self):
+    def __init__(self, display: int = 0):
         os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
         # pyrender first: it installs PyOpenGL's EGL platform and loads the GL modules in
         # the order PyOpenGL 3.1 needs (OpenGL.EGL imported before them breaks them).
@@ -70,7 +71,12 @@ class _Context:
         get_display = pe._eglGetPlatformDisplayEXT
         if get_display is None:
             raise GLUnavailable("EGL has no eglGetPlatformDisplayEXT")
-        self._display = get_display(_EGL_PLATFORM_SURFACELESS_MESA, None, None)
+        # Display 1 is asked for with an empty attribute list, display 0 with none: Mesa
+        # keys its displays by their attribute lists, so the two are different displays,
+        # each with a screen (llvmpipe's rasteriser and its threads) of its own. Contexts
+        # of one screen take turns to rasterise; contexts of two draw at the same time.
+        attributes = None if display == 0 else arrays.GLintArray.asArray([egl.EGL_NONE])
+        self._display = get_display(_EGL_PLATFORM_SURFACELESS_MESA, None, attributes)
         if not self._display:
             self._display = pe.get_default_device().get_display()
         major, minor = ctypes.c_long(), ctypes.c_long()
@@ -181,15 +187,16 @@ _failure: list = []  # the reason the first context failed in this process, if i
 
 
 def context() -> _Context:
-    """This thread's context, made on first use; raises GLUnavailable (and keeps the
-    reason: later calls raise it again at once) when none can be made."""
+    """This thread's context, made on first use (on display 0, or on the display a
+    ``render_threads`` thread was given); raises GLUnavailable (and keeps the reason:
+    later calls raise it again at once) when none can be made."""
     ctx = getattr(_local, "context", None)
     if ctx is not None:
         return ctx
     if _failure:
         raise GLUnavailable(_failure[0])
     try:
-        ctx = _Context()
+        ctx = _Context(getattr(_local, "display", 0))
     except GLUnavailable as e:
         _failure.append(str(e))
         raise
@@ -198,6 +205,28 @@ def context() -> _Context:
         raise GLUnavailable(_failure[0]) from None
     _local.context = ctx
     return ctx
+
+
+_pool: list = []  # render_threads' pool, made on first use
+_pool_lock = threading.Lock()
+
+
+def render_threads() -> ThreadPoolExecutor:
+    """This process's threads for drawing chunks at the same time (``EvalContext.map``'s
+    ``local_pool``): two where there are two cores or more (one on one core), thread i
+    drawing on display i, so their rasterising runs in parallel (about a tenth off a shot
+    on 2 cores: llvmpipe's own threads leave a core idle between a drawing's passes).
+    The threads, and so their contexts and compiled shaders, live as long as the process."""
+    with _pool_lock:
+        if not _pool:
+            n = 2 if (os.cpu_count() or 1) >= 2 else 1
+            slots = iter(range(n))
+
+            def start() -> None:
+                _local.display = next(slots)
+
+            _pool.append(ThreadPoolExecutor(max_workers=n, thread_name_prefix="render.toon-gl", initializer=start))
+        return _pool[0]
 
 
 _SETUP_UNIT = 15  # the texture unit textures are made on (the passes sample units 0 to 3)

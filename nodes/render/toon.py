@@ -35,7 +35,7 @@ from ._toon import (
     shade,
     window,
 )
-from ._toon_gl import GLUnavailable, ToonGL, unavailable
+from ._toon_gl import GLUnavailable, ToonGL, render_threads, unavailable
 
 
 def _colour(doc: str, default: list) -> Param:
@@ -384,6 +384,7 @@ class Toon:
                     label="drawings",
                     message=message,
                     on_result=keep,
+                    local_pool=render_threads() if why is None else None,
                 )
             else:
                 ctx.map(render_chunk, jobs, label="drawings", message=message, on_result=keep)

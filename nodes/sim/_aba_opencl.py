@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import os
 import time
+import warnings
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -439,7 +440,12 @@ def _program(
             features.add("sdf")
     layout = Layout(n_links, frozenset(features), 0 if contact is None else int(contact[1]))
     t = time.perf_counter()
-    prog = cl.Program(ctx, layout.header() + _KERNEL.read_text()).build(options=opts)
+    with warnings.catch_warnings():
+        # Some OpenCL compilers (Debian's PoCL) report warnings about the kernel as
+        # "non-empty compiler output": nothing a user can act on, and a CLI's stderr is
+        # kept to one line per problem.
+        warnings.simplefilter("ignore", cl.CompilerWarning)
+        prog = cl.Program(ctx, layout.header() + _KERNEL.read_text()).build(options=opts)
     last_build_seconds = time.perf_counter() - t
     _PROGRAMS[key] = (prog, layout)
     return prog, layout

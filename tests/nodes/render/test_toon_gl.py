@@ -214,6 +214,9 @@ def test_the_same_job_gives_the_same_pixels(scene):
     p = {**NT.default_params(), "width": W, "height": H}
     here = Toon().compute(meshes, anim, head, ctx=EvalContext("toon"), **p)["frames"].images
     assert np.array_equal(here, gl)
+    # a chunk per drawing: render_threads' threads draw them at once, on their two displays
+    apart = Toon().compute(meshes, anim, head, ctx=EvalContext("toon"), **{**p, "chunk_frames": 1})["frames"].images
+    assert np.array_equal(apart, gl)
     first = render_chunk(jobs[0])
     assert np.array_equal(first, render_chunk(jobs[0]))
     assert np.array_equal(first, np.concatenate([render_chunk({**jobs[0], **_one(jobs[0], i)}) for i in range(2)]))
@@ -272,3 +275,19 @@ def test_outlines_beyond_the_gl_renderer_fall_back(scene):
     )  # at 8192 lines and supersample 4: radii of hundreds of pixels
     assert "radius" in _toon_gl.unavailable(style, 4, 8192)
     assert _toon_gl.unavailable(style, 2, 720) is None
+
+
+def test_the_render_threads_draw_on_displays_of_their_own():
+    import ctypes
+    import threading
+
+    pool = _toon_gl.render_threads()
+    n = pool._max_workers
+    meet = threading.Barrier(n, timeout=30)  # one task per thread
+
+    def display(_):
+        meet.wait()
+        return ctypes.cast(_toon_gl.context()._display, ctypes.c_void_p).value
+
+    displays = list(pool.map(display, range(n)))
+    assert len(set(displays)) == n
