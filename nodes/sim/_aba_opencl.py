@@ -440,10 +440,11 @@ def _program(
             features.add("sdf")
     layout = Layout(n_links, frozenset(features), 0 if contact is None else int(contact[1]))
     t = time.perf_counter()
+    # -w: Debian's PoCL prints its compiler's warnings about the kernel to stderr ("79
+    # warnings generated.") and pyopencl repeats them as a CompilerWarning: nothing a user
+    # can act on, and a CLI's stderr is kept to one line per problem.
+    opts.append("-w")
     with warnings.catch_warnings():
-        # Some OpenCL compilers (Debian's PoCL) report warnings about the kernel as
-        # "non-empty compiler output": nothing a user can act on, and a CLI's stderr is
-        # kept to one line per problem.
         warnings.simplefilter("ignore", cl.CompilerWarning)
         prog = cl.Program(ctx, layout.header() + _KERNEL.read_text()).build(options=opts)
     last_build_seconds = time.perf_counter() - t
