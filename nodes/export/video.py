@@ -62,16 +62,23 @@ def gif_images(frames: Frames, width: int, used=None) -> list:
     """The distinct drawings (those of ``used``, (D,) int indices into ``frames.images``;
     None: all) as palette images sharing one palette (no flicker from per-frame
     palettes), scaled to ``width`` pixels (0: full size)."""
+    import av
     from PIL import Image
 
     w, h = frames.size
     size = (w, h) if not width or width >= w else (int(width), max(1, round(h * width / w)))
     images = frames.images if used is None else [frames.images[int(i)] for i in used]
-    rgb = [Image.fromarray(np.ascontiguousarray(im)) for im in images]
     if size != (w, h):
-        # reducing_gap=1: a box reduction by the whole factor first, then Lanczos over the
-        # rest; within 0.3 levels on average of Lanczos alone, at less than half its time.
-        rgb = [im.resize(size, Image.Resampling.LANCZOS, reducing_gap=1.0) for im in rgb]
+        # Scaled by FFmpeg's swscale, area-averaging, straight from the RGB rows: half the
+        # CPU of Pillow's (which first widens every pixel to four bytes), and within 0.6
+        # levels on average of a Lanczos filter over the whole frame.
+        images = [
+            av.VideoFrame.from_ndarray(np.ascontiguousarray(im), format="rgb24")
+            .reformat(width=size[0], height=size[1], interpolation="AREA")
+            .to_ndarray()
+            for im in images
+        ]
+    rgb = [Image.fromarray(np.ascontiguousarray(im)) for im in images]
     # One palette from a strip of up to 8 drawings across the shot.
     pick = np.unique(np.linspace(0, len(rgb) - 1, min(8, len(rgb))).round().astype(int))
     strip = Image.new("RGB", (size[0], size[1] * len(pick)))
@@ -156,7 +163,7 @@ class ExportVideo:
             jobs.append((gif, lambda tmp: encode_gif(tmp, frames, rate, gif_width, shot_frames)))
         ctx.progress(0.0, " and ".join(name for name, _ in jobs))
 
-        # The MP4 (ffmpeg, a process of its own) and the GIF (Pillow's C code, which lets go
+        # The MP4 (x264's threads) and the GIF (swscale and Pillow's C code, which let go
         # of the GIL) are encoded at the same time, each into its temporary file; both are
         # renamed into place only when both are whole (a failure leaves neither).
         with ExitStack() as files:
