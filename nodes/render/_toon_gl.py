@@ -11,8 +11,9 @@ from normals, tangents, light and camera, quantised per pixel to the reference's
 codes, then the tone band and the palette's colour or the head's own colour toned; the
 ids; the inverse depth; the head is drawn alone into a layer of its own, kept while the
 camera and its pose stay, and copied in before the locks are drawn), the outline flags
-(``toon_edges.frag``: id changes, inverse-depth kinks), the rows' half of the round
-dilation (``toon_dilate.frag``) and, at the output size, the background, the dilation's
+(``toon_edges.frag``: id changes, inverse-depth kinks; a fragment per output column,
+its S pixels' flags packed in one texel), the rows' half of the round dilation
+(``toon_dilate.frag``) and, at the output size, the background, the dilation's
 columns, the ink and the box filter with the reference's integer rounding
 (``toon_resolve.frag``). No multisampling: the
 supersampling is the anti-aliasing and the ids stay exact (the reference's multisampled
@@ -109,7 +110,10 @@ class _Context:
         )
         self._programs: dict = {}
         self._uniforms: dict = {}
-        for name, defines in (("geometry", (("PAINT", 0),)), ("edges", ())):  # a shader that fails, fails at start
+        for name, defines in (
+            ("geometry", (("PAINT", 0),)),
+            ("edges", (("S", 2),)),
+        ):  # a shader that fails, fails at start
             self.program(name, defines)
         self.empty_vao = GL.glGenVertexArrays(1)
 
@@ -454,12 +458,14 @@ class ToonGL:
         t: dict = {}
         # Every intermediate is RGBA8: llvmpipe fetches that format several times faster
         # than any other (integer and float formats included).
-        for name in ("colour", "surface", "edges"):
+        for name in ("colour", "surface"):
             t[name] = self._texture(GL.GL_RGBA8, w, h, GL.GL_RGBA, GL.GL_UNSIGNED_BYTE)
         t["fb_geometry"] = self._framebuffer([t["colour"], t["surface"]], depth)
-        t["fb_edges"] = self._framebuffer([t["edges"]])
-        # the row distances: one texel per output column (S supersampled pixels), two where S > 2
+        # the flags and the row distances: one texel per output column (S supersampled
+        # pixels; the distances two where S > 2)
         blocks = w // self.s + 1
+        t["edges"] = self._texture(GL.GL_RGBA8, blocks, h, GL.GL_RGBA, GL.GL_UNSIGNED_BYTE)
+        t["fb_edges"] = self._framebuffer([t["edges"]])
         t["near"] = self._texture(GL.GL_RGBA8, blocks, h, GL.GL_RGBA, GL.GL_UNSIGNED_BYTE)
         t["far"] = self._texture(GL.GL_RGBA8, blocks, h, GL.GL_RGBA, GL.GL_UNSIGNED_BYTE)
         t["fb_dilate"] = self._framebuffer([t["near"], t["far"]] if self.s > 2 else [t["near"]])
@@ -676,19 +682,19 @@ class ToonGL:
         GL.glDisable(GL.GL_DEPTH_TEST)
         GL.glBindVertexArray(ctx.empty_vao)
 
-        # 2. the outline flags
+        # 2. the outline flags, per output column (the block's S pixels packed) and supersampled row
+        oc, orow = cols // s, rows // s
         GL.glBindFramebuffer(GL.GL_FRAMEBUFFER, t["fb_edges"])
-        prog = ctx.use("edges")
+        GL.glViewport(0, 0, oc, rows)
+        GL.glScissor(0, 0, oc, rows)
+        prog = ctx.use("edges", (("S", s),))
         self._bind(prog, (("surface_tex", t["surface"]),))
         GL.glUniform2i(ctx.loc(prog, "size"), cols, rows)
         GL.glUniform1f(ctx.loc(prog, "depth_edge"), np.float32(style.depth_edge))
         GL.glDrawArrays(GL.GL_TRIANGLES, 0, 3)
 
         # 3. the rows' half of the round dilation, per output column and supersampled row
-        oc, orow = cols // s, rows // s
         GL.glBindFramebuffer(GL.GL_FRAMEBUFFER, t["fb_dilate"])
-        GL.glViewport(0, 0, oc, rows)
-        GL.glScissor(0, 0, oc, rows)
         prog = ctx.use("dilate", self._radii)
         self._bind(prog, (("edges_tex", t["edges"]),))
         GL.glUniform2i(ctx.loc(prog, "size"), cols, rows)

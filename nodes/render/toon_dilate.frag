@@ -7,21 +7,33 @@
 // its rows, so the vertical half (toon_resolve.frag) finishes it from these distances.
 // S, R_INNER, R_SILHOUETTE and R_MAX (the larger) are #defined.
 
-uniform sampler2D edges_tex;  // RGBA8, R: the flag bits (toon_edges.frag)
+uniform sampler2D edges_tex;  // RGBA8, per S x 1 block: channel i, pixel i's flag bits (toon_edges.frag)
 uniform ivec2 size;  // the window, supersampled pixels
 
 // inner, silhouette distance of the block's pixels 0, 1 (and 2, 3 where S > 2), / 255
 layout(location = 0) out vec4 out_near;
 layout(location = 1) out vec4 out_far;
 
+// The row's pixels x0 .. x0 + S + 2 R_MAX - 1 (x0 = q.x S - R_MAX) lie in the blocks from
+// q.x - BEFORE on; pixel k of them is channel (k + SKIP) % S of block (k + SKIP) / S.
+const int BEFORE = (R_MAX + S - 1) / S;
+const int SKIP = BEFORE * S - R_MAX;
+const int BLOCKS = (S + 2 * R_MAX + SKIP + S - 1) / S;
+
 void main() {
     ivec2 q = ivec2(gl_FragCoord.xy);
     int x0 = q.x * S - R_MAX;
     int flags[S + 2 * R_MAX];  // the row's flags the block's pixels reach, read once
-    for (int k = 0; k < S + 2 * R_MAX; k++) {  // constant bounds: unrolled
-        int x = x0 + k;
-        int e = int(texelFetch(edges_tex, ivec2(clamp(x, 0, size.x - 1), q.y), 0).r * 255.0 + 0.5);
-        flags[k] = (x >= 0 && x < size.x) ? e : 0;
+    for (int j = 0; j < BLOCKS; j++) {  // constant bounds: unrolled, the indices below constants
+        int block = q.x - BEFORE + j;
+        ivec4 e = ivec4(texelFetch(edges_tex, ivec2(clamp(block, 0, size.x / S - 1), q.y), 0) * 255.0 + 0.5);
+        for (int i = 0; i < S; i++) {
+            int k = j * S + i - SKIP;
+            if (k >= 0 && k < S + 2 * R_MAX) {
+                int x = x0 + k;
+                flags[k] = (x >= 0 && x < size.x) ? e[i] : 0;
+            }
+        }
     }
     float d[8] = float[8](255.0, 255.0, 255.0, 255.0, 255.0, 255.0, 255.0, 255.0);
     for (int i = 0; i < S; i++) {
