@@ -461,6 +461,14 @@ class ToonGL:
         for name in ("colour", "surface"):
             t[name] = self._texture(GL.GL_RGBA8, w, h, GL.GL_RGBA, GL.GL_UNSIGNED_BYTE)
         t["fb_geometry"] = self._framebuffer([t["colour"], t["surface"]], depth)
+        # blank buffers, cleared once: what a window starts from outside the head layer
+        blank_depth = int(GL.glGenRenderbuffers(1))
+        self._objects["renderbuffers"].append(blank_depth)
+        GL.glBindRenderbuffer(GL.GL_RENDERBUFFER, blank_depth)
+        GL.glRenderbufferStorage(GL.GL_RENDERBUFFER, GL.GL_DEPTH_COMPONENT24, w, h)
+        blank = [self._texture(GL.GL_RGBA8, w, h, GL.GL_RGBA, GL.GL_UNSIGNED_BYTE) for _ in range(2)]
+        t["fb_blank"] = self._framebuffer(blank, blank_depth)
+        self._clear_geometry()
         # the flags and the row distances: one texel per output column (S supersampled
         # pixels; the distances two where S > 2)
         blocks = w // self.s + 1
@@ -526,19 +534,12 @@ class ToonGL:
         GL.glDrawElements(GL.GL_TRIANGLES, n_head, GL.GL_UNSIGNED_INT, ctypes.c_void_p(4 * self.n_lock_indices))
         return layer
 
-    def _copy_layer(self, layer: dict, target_fb: int, r0: int, c0: int, rows: int, cols: int) -> None:
-        """Copy the head layer's colour, surface and depth into ``target_fb``, whose
-        window of the frame is (r0, c0, rows, cols): their overlap, pixel for pixel
-        (same formats, no scaling: Mesa copies the memory; GL's rows start at the bottom)."""
+    def _blit(self, source_fb: int, target_fb: int, src: tuple, dst: tuple) -> None:
+        """Copy the rectangle ``src`` (x0, y0, x1, y1, GL's rows) of ``source_fb``'s
+        colour, surface and depth onto ``dst`` of ``target_fb``, pixel for pixel (same
+        formats, no scaling: Mesa copies the memory)."""
         GL = self.ctx.GL
-        top, bottom = max(r0, layer["r0"]), min(r0 + rows, layer["r0"] + layer["rows"])
-        left, right = max(c0, layer["c0"]), min(c0 + cols, layer["c0"] + layer["cols"])
-        if bottom <= top or right <= left:
-            return
-        src_top = layer["r0"] + layer["rows"]  # the frame row just below each window, in GL's row 0
-        src = (left - layer["c0"], src_top - bottom, right - layer["c0"], src_top - top)
-        dst = (left - c0, r0 + rows - bottom, right - c0, r0 + rows - top)
-        GL.glBindFramebuffer(GL.GL_READ_FRAMEBUFFER, layer["fb"])
+        GL.glBindFramebuffer(GL.GL_READ_FRAMEBUFFER, source_fb)
         GL.glBindFramebuffer(GL.GL_DRAW_FRAMEBUFFER, target_fb)
         for i in range(2):  # a colour blit writes every draw buffer: one attachment at a time
             GL.glReadBuffer(GL.GL_COLOR_ATTACHMENT0 + i)
@@ -546,7 +547,34 @@ class ToonGL:
             GL.glBlitFramebuffer(*src, *dst, GL.GL_COLOR_BUFFER_BIT, GL.GL_NEAREST)
         GL.glBlitFramebuffer(*src, *dst, GL.GL_DEPTH_BUFFER_BIT, GL.GL_NEAREST)
         GL.glDrawBuffers(2, [GL.GL_COLOR_ATTACHMENT0, GL.GL_COLOR_ATTACHMENT1])
-        GL.glBindFramebuffer(GL.GL_FRAMEBUFFER, target_fb)
+
+    def _start_window(self, t: dict, layer: dict | None, r0: int, c0: int, rows: int, cols: int) -> None:
+        """Make the geometry framebuffer's window (r0, c0, rows, cols) what clearing it
+        and copying the head layer in would: the layer's colour, surface and depth where
+        it overlaps the window, blank (0, 0, depth 1) elsewhere, each pixel written once.
+        Copies, not clears: a clear of the window alone is drawn by Mesa as a quad per
+        buffer, and a whole-framebuffer clear writes every pixel of it, most outside the
+        window and many again under the layer (a tenth of a drawing). The passes read
+        only inside the window, so what lies outside it does not matter."""
+        overlap = None
+        if layer is not None:
+            top, bottom = max(r0, layer["r0"]), min(r0 + rows, layer["r0"] + layer["rows"])
+            left, right = max(c0, layer["c0"]), min(c0 + cols, layer["c0"] + layer["cols"])
+            if bottom > top and right > left:
+                src_top = layer["r0"] + layer["rows"]  # the frame row just below each window, in GL's row 0
+                src = (left - layer["c0"], src_top - bottom, right - layer["c0"], src_top - top)
+                overlap = (left - c0, r0 + rows - bottom, right - c0, r0 + rows - top)
+                self._blit(layer["fb"], t["fb_geometry"], src, overlap)
+        # the rest of the window, as up to four strips around the overlap, from the blank buffers
+        if overlap is None:
+            strips = [(0, 0, cols, rows)]
+        else:
+            x0, y0, x1, y1 = overlap
+            strips = [(0, 0, cols, y0), (0, y1, cols, rows), (0, y0, x0, y1), (x1, y0, cols, y1)]
+        for rect in strips:
+            if rect[2] > rect[0] and rect[3] > rect[1]:
+                self._blit(t["fb_blank"], t["fb_geometry"], rect, rect)
+        self.ctx.GL.glBindFramebuffer(self.ctx.GL.GL_FRAMEBUFFER, t["fb_geometry"])
 
     def _clear_geometry(self) -> None:
         """Clear the bound geometry framebuffer whole: colour and surface to 0, depth to 1.
@@ -669,10 +697,7 @@ class ToonGL:
         layer = None
         if self._head_points is not None:
             layer = self._head_layer(camera, pose, hp, lambda proj: self._use_geometry(self.paint, proj, scene))
-        GL.glBindFramebuffer(GL.GL_FRAMEBUFFER, t["fb_geometry"])
-        self._clear_geometry()
-        if layer is not None:
-            self._copy_layer(layer, t["fb_geometry"], r0, c0, rows, cols)
+        self._start_window(t, layer, r0, c0, rows, cols)
         GL.glViewport(0, 0, cols, rows)
         GL.glScissor(0, 0, cols, rows)  # the passes touch the window only
         GL.glEnable(GL.GL_SCISSOR_TEST)
