@@ -12,6 +12,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .vectors import cross
+
 
 def unit_vectors(v: np.ndarray, eps: float = 1e-12) -> tuple[np.ndarray, np.ndarray]:
     """(..., 3) vectors made unit length, and (...,) bool where they were long enough."""
@@ -60,7 +62,7 @@ def lock_frames(boundary: np.ndarray, points: np.ndarray | None = None):
         # No width here (a pointed tip): carry the nearest good ``across`` of the lock,
         # else any direction perpendicular to ``along``.
         axis = np.where(np.abs(along[..., :1]) < 0.9, [[1.0, 0.0, 0.0]], [[0.0, 0.0, 1.0]])
-        spare, _ = unit_vectors(np.cross(along, axis))
+        spare, _ = unit_vectors(cross(along, axis))
         n = across.shape[-2]
         idx = np.where(w_ok, np.arange(n), -1)
         fwd = np.maximum.accumulate(idx, axis=-1)  # last good index at or before j
@@ -73,5 +75,5 @@ def lock_frames(boundary: np.ndarray, points: np.ndarray | None = None):
         fill = np.where((c_ok & (near >= 0))[..., None], carried, spare)
         across = np.where(w_ok[..., None], across, fill)
     half_width = np.linalg.norm(b[..., 1, :] - b[..., 0, :], axis=-1) * 0.5
-    depth = np.cross(across, along)
+    depth = cross(across, along)
     return centre, across, half_width, along, depth

@@ -32,25 +32,11 @@ import numpy as np
 
 from hairgraph.types import Colliders
 
+from ..common.vectors import cross
+
 # ---------------------------------------------------------------------------------------
 # quaternion helpers, scalar-last (x, y, z, w), vectorised over leading axes
 # ---------------------------------------------------------------------------------------
-
-
-def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """``np.cross`` of (..., 3) float64 arrays (broadcast) -> (..., 3) float64, with its
-    arithmetic (the same bits) but without its axis handling, which costs more than the
-    products on the reference's small per-link arrays (half its time, measured)."""
-    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
-    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
-    out = np.empty(np.broadcast_shapes(a.shape, b.shape), dtype=np.result_type(a, b))
-    np.multiply(a1, b2, out=out[..., 0])
-    out[..., 0] -= a2 * b1
-    np.multiply(a2, b0, out=out[..., 1])
-    out[..., 1] -= a0 * b2
-    np.multiply(a0, b1, out=out[..., 2])
-    out[..., 2] -= a1 * b0
-    return out
 
 
 def qmul(a: np.ndarray, b: np.ndarray) -> np.ndarray:

@@ -14,6 +14,8 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from ..common.vectors import cross
+
 
 def transition_s(t, c: float):
     """Paper Eq. 4 at t in [0, 1] (arrays broadcast); float64."""
@@ -26,11 +28,11 @@ def slerp_dirs(a: np.ndarray, b: np.ndarray, w: np.ndarray) -> np.ndarray:
     dot = np.clip((a * b).sum(-1), -1.0, 1.0)
     om = np.arccos(dot)
     # anti-parallel: any axis orthogonal to a
-    perp = np.cross(a, np.array([1.0, 0.0, 0.0]))
+    perp = cross(a, np.array([1.0, 0.0, 0.0]))
     bad = np.linalg.norm(perp, axis=-1) < 1e-6
-    perp = np.where(bad[..., None], np.cross(a, np.array([0.0, 1.0, 0.0])), perp)
+    perp = np.where(bad[..., None], cross(a, np.array([0.0, 1.0, 0.0])), perp)
     perp /= np.linalg.norm(perp, axis=-1, keepdims=True)
-    b_eff = np.where((om > np.pi - 1e-7)[..., None], np.cross(perp, a), b)  # 90 deg step, then the formula
+    b_eff = np.where((om > np.pi - 1e-7)[..., None], cross(perp, a), b)  # 90 deg step, then the formula
     om = np.where(om > np.pi - 1e-7, np.pi / 2, om)
     w_eff = np.where(np.arccos(dot) > np.pi - 1e-7, 2.0 * w, w)
     s = np.sin(om)
@@ -44,11 +46,11 @@ def slerp_dirs(a: np.ndarray, b: np.ndarray, w: np.ndarray) -> np.ndarray:
 
 def _min_rotate(v: np.ndarray, frm: np.ndarray, to: np.ndarray) -> np.ndarray:
     """Rotate v (..., 3) by the smallest rotation taking unit ``frm`` onto unit ``to``."""
-    axis = np.cross(frm, to)
+    axis = cross(frm, to)
     s = np.linalg.norm(axis, axis=-1, keepdims=True)
     c = (frm * to).sum(-1, keepdims=True)
     k = axis / np.maximum(s, 1e-300)
-    rot = v * c + np.cross(k, v) * s + k * (k * v).sum(-1, keepdims=True) * (1.0 - c)
+    rot = v * c + cross(k, v) * s + k * (k * v).sum(-1, keepdims=True) * (1.0 - c)
     return np.where(s > 1e-12, rot, v)
 
 
