@@ -389,6 +389,7 @@ class ToonGL:
         self._cap = (0, 0)  # the framebuffers' size, grown as windows need
         self._targets: dict = {}
         self._layer: dict = {}  # the head drawn alone, kept while the camera and its pose stay
+        self._bounds: dict = {}  # the head's points that bound its window, likewise
 
     # -- GL objects ---------------------------------------------------------------------
     def _texture(self, internal, w, h, fmt, typ, data=None) -> int:
@@ -534,6 +535,21 @@ class ToonGL:
         GL.glDrawElements(GL.GL_TRIANGLES, n_head, GL.GL_UNSIGNED_INT, ctypes.c_void_p(4 * self.n_lock_indices))
         return layer
 
+    def _head_bounds(self, camera: Camera, pose: np.ndarray, hp: np.ndarray) -> np.ndarray:
+        """(M, 3) float32, world: the posed head's points that decide its part of a
+        drawing's window (those projecting furthest left, right, up and down, and the
+        nearest), all of them where a point is behind the camera or off to infinity; kept
+        while the camera and the head's pose stay, as the head layer is."""
+        key = (pose.tobytes(), camera.focal_pixels(), camera.width, camera.height, hp.tobytes())
+        if self._bounds.get("key") != key:
+            head_world = (self._head_points @ hp[:3, :3].T + hp[:3, 3]).astype(np.float32)
+            uv, depth = camera.project(head_world)
+            if len(depth) and np.isfinite(uv).all() and depth.min() > Z_NEAR:
+                pick = [uv[:, 0].argmin(), uv[:, 0].argmax(), uv[:, 1].argmin(), uv[:, 1].argmax(), depth.argmin()]
+                head_world = head_world[pick]
+            self._bounds = {"key": key, "points": head_world}
+        return self._bounds["points"]
+
     def _blit(self, source_fb: int, target_fb: int, src: tuple, dst: tuple) -> None:
         """Copy the rectangle ``src`` (x0, y0, x1, y1, GL's rows) of ``source_fb``'s
         colour, surface and depth onto ``dst`` of ``target_fb``, pixel for pixel (same
@@ -662,16 +678,19 @@ class ToonGL:
         hp = np.eye(4) if head_pose is None else np.asarray(head_pose, dtype=np.float64)
         points = lock_pos
         if self._head_points is not None:
-            head_world = (self._head_points @ hp[:3, :3].T + hp[:3, 3]).astype(np.float32)
-            points = np.concatenate([lock_pos, head_world])
+            points = np.concatenate([lock_pos, self._head_bounds(camera, pose, hp)])
         win = window(points, camera, pad=max(self.r_in, self.r_sil) + 4, align=s)
         r0, c0, rows, cols = win
         if out is None:
-            out = self.background.copy()
-        else:
-            out[...] = self.background
+            out = np.empty_like(self.background)
         if rows == 0:
+            out[...] = self.background
             return out
+        # the background around the window (the window itself comes back from GL)
+        top, bottom, left, right = r0 // s, (r0 + rows) // s, c0 // s, (c0 + cols) // s
+        bg = self.background
+        out[:top], out[bottom:] = bg[:top], bg[bottom:]
+        out[top:bottom, :left], out[top:bottom, right:] = bg[top:bottom, :left], bg[top:bottom, right:]
         t = self._ensure_targets(cols, rows)
 
         pnt = np.empty((self.n_lock, 9), dtype=np.float32)
@@ -749,11 +768,12 @@ class ToonGL:
         GL.glBindFramebuffer(GL.GL_READ_FRAMEBUFFER, t["fb_out"])
         GL.glReadBuffer(GL.GL_COLOR_ATTACHMENT0)
         GL.glPixelStorei(GL.GL_PACK_ALIGNMENT, 1)
-        buf = GL.glReadPixels(0, 0, oc, orow, GL.GL_RGBA, GL.GL_UNSIGNED_BYTE)
+        # as RGB: Mesa drops the alpha faster than numpy copies three bytes of every four
+        buf = GL.glReadPixels(0, 0, oc, orow, GL.GL_RGB, GL.GL_UNSIGNED_BYTE)
         GL.glDisable(GL.GL_SCISSOR_TEST)
         GL.glBindFramebuffer(GL.GL_FRAMEBUFFER, 0)
-        img = np.frombuffer(buf, dtype=np.uint8).reshape(orow, oc, 4)
-        out[r0 // s : r0 // s + orow, c0 // s : c0 // s + oc] = img[::-1, :, :3]  # GL's rows start at the bottom
+        img = np.frombuffer(buf, dtype=np.uint8).reshape(orow, oc, 3)
+        out[top:bottom, left:right] = img[::-1]  # GL's rows start at the bottom
         return out
 
     def close(self) -> None:
@@ -775,4 +795,4 @@ class ToonGL:
             GL.glDeleteVertexArrays(1, [self.vao])
         finally:
             self._objects = None
-            self._targets, self._layer = {}, {}
+            self._targets, self._layer, self._bounds = {}, {}, {}
