@@ -703,7 +703,7 @@ class ToonGL:
         view = np.linalg.inv(pose)
         normal_m = np.linalg.inv(hp[:3, :3]).T
 
-        GL.glDisable(GL.GL_CULL_FACE)  # pyrender's double-sided material
+        GL.glDisable(GL.GL_CULL_FACE)  # pyrender's double-sided material (the head; the locks: below)
         GL.glDisable(GL.GL_BLEND)
 
         # 1. geometry: the cel colour, the id and the inverse depth of the nearest
@@ -722,7 +722,17 @@ class ToonGL:
         GL.glEnable(GL.GL_SCISSOR_TEST)
         self._use_geometry(0, self._projection(camera, r0, c0, rows, cols), scene)  # locks: no head paint
         GL.glBindVertexArray(self.vao)
+        # The locks are closed meshes, wound counter-clockwise seen from outside: with the
+        # camera outside them and none cut by the near plane, a back face is never the
+        # nearest surface, so culling them draws the same pixels from half the fragments.
+        # Where a lock reaches the near plane its cut tube shows its inside, as the
+        # reference's double-sided render does: no culling then.
+        lock_depth = -(lock_pos @ view[2, :3].astype(np.float32) + np.float32(view[2, 3]))
+        if len(lock_depth) and lock_depth.min() > 1.01 * Z_NEAR:
+            GL.glEnable(GL.GL_CULL_FACE)
+            GL.glCullFace(GL.GL_BACK)
         GL.glDrawElements(GL.GL_TRIANGLES, self.n_lock_indices, GL.GL_UNSIGNED_INT, ctypes.c_void_p(0))
+        GL.glDisable(GL.GL_CULL_FACE)
         GL.glDisable(GL.GL_DEPTH_TEST)
         GL.glBindVertexArray(ctx.empty_vao)
 
