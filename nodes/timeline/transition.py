@@ -18,6 +18,8 @@ track, whose length is the shot's.
 
 from __future__ import annotations
 
+from concurrent.futures import ThreadPoolExecutor
+
 import numpy as np
 
 from hairgraph import In, NodeInputError, Out, Param, node
@@ -48,8 +50,10 @@ def shot_weights(key_frames: np.ndarray, n_frames: int, cs: list[float]) -> tupl
     return a, b, w
 
 
-def assemble(units: DeformedUnits, n_frames: int, cs: list[float], rate: float = 1.0):
-    """(points (T, K, L+1, 3), boundary (T, K, L+1, 2, 3), head (T, 4, 4)) float64.
+def assemble(units: DeformedUnits, n_frames: int, cs: list[float], rate: float = 1.0, frames=None):
+    """(points (T, K, L+1, 3), boundary (T, K, L+1, 2, 3), head (T, 4, 4)) float64, the
+    shot's frames, or the shot frames ``frames`` ((N,) int; then N for T) only: each
+    frame is made from the units alone, so a part of the shot is those frames bit for bit.
 
     ``rate``: unit frames per shot frame. 1 plays a unit at the speed it was simulated
     (the paper); below 1 stretches its few frames over more of the shot, the in-between
@@ -60,6 +64,8 @@ def assemble(units: DeformedUnits, n_frames: int, cs: list[float], rate: float =
     M, F, K = units.points.shape[:3]
     a, b, w = shot_weights(kf, n_frames, cs)
     t = np.arange(n_frames)
+    if frames is not None:
+        a, b, w, t = a[frames], b[frames], w[frames], t[frames]
     lk = np.arange(K)
 
     def sample(unit):  # the unit's (fractional) frame each lock shows at each shot frame
@@ -106,14 +112,16 @@ def settle(
     settle_frames: int,
     c: float,
     rate: float = 1.0,
+    frames=None,
 ):
     """After the last key's unit has played out (every lock past its unit's last frame),
-    ease from it to the rest pose over ``settle_frames`` with S(t). -> (pts, bnd, head)."""
+    ease from it to the rest pose over ``settle_frames`` with S(t). -> (pts, bnd, head).
+    ``frames``: the shot frames ((N,) int) the poses are, when not the whole shot."""
     if settle_frames <= 0:
         return pts, bnd, head
     F = units.points.shape[1]
     start = int(units.key_frames[-1] + np.ceil((F - 1 - units.key_offset[-1]).max() / rate))
-    t = np.arange(n_frames)
+    t = np.arange(n_frames) if frames is None else np.asarray(frames)
     tau = np.clip((t - start) / float(settle_frames), 0.0, 1.0)
     w = np.where(t > start, transition_s(tau, c), 0.0)
     mix = np.flatnonzero(w > 0)  # the settling frames; the others are left exactly as they are
@@ -173,19 +181,28 @@ class Transition:
         else:
             cs = [float(c)] * max(M - 1, 0)
         ctx.progress(0.0, f"{T} frames")
-        pts, bnd, head = assemble(units, T, cs, playback_rate)
-        pts, bnd, head = settle(
-            pts, bnd, head, units, model, T, settle_frames, cs[-1] if cs else float(c), playback_rate
-        )
-        if model.colliders is not None and model.clearance is not None:
-            ctx.progress(0.8, "keeping hair outside the head")
-            pts, bnd = keep_poses_outside(
-                pts,
-                bnd,
-                np.broadcast_to(head[:, None], pts.shape[:2] + (4, 4)),
-                model.colliders,
-                pose_clearance(model.clearance),
-            )
+        c_settle = cs[-1] if cs else float(c)
+
+        def poses(frames):
+            """The shot frames ``frames``: blended, settled, kept outside the colliders."""
+            pts, bnd, head = assemble(units, T, cs, playback_rate, frames)
+            pts, bnd, head = settle(pts, bnd, head, units, model, T, settle_frames, c_settle, playback_rate, frames)
+            if model.colliders is not None and model.clearance is not None:
+                pts, bnd = keep_poses_outside(
+                    pts,
+                    bnd,
+                    np.broadcast_to(head[:, None], pts.shape[:2] + (4, 4)),
+                    model.colliders,
+                    pose_clearance(model.clearance),
+                )
+            return pts, bnd, head
+
+        # Every frame is made on its own: the two halves of the shot on two threads
+        # (numpy lets go of the GIL in its loops), the same bits as the shot at once.
+        halves = np.array_split(np.arange(T), 2) if T >= 16 else [np.arange(T)]
+        with ThreadPoolExecutor(max_workers=len(halves)) as pool:
+            parts = list(pool.map(poses, halves))
+        pts, bnd, head = (np.concatenate([part[i] for part in parts]) for i in range(3))
         ctx.progress(1.0)
         anim = Animation(
             points=pts.astype(np.float32),

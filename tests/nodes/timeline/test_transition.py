@@ -188,3 +188,29 @@ def test_key_frames_and_held_frames_are_the_units_poses_exactly():
     assert np.array_equal(settled[: start + 1], pts[: start + 1])
     assert not np.allclose(settled[start + 1], pts[start + 1])
     assert np.allclose(angle(settled[start + 10 :]), -np.pi / 2)  # the style: hanging straight down
+
+
+@pytest.mark.parametrize("rate", [1.0, 0.6])
+def test_any_part_of_the_shot_is_those_frames_of_the_whole_bit_for_bit(rate):
+    """The node makes the shot in parts (two halves, on two threads): every frame is
+    made from the units alone, so parts give the whole shot's bits, colliders included."""
+    from hairgraph_nodes.common.colliders import keep_poses_outside, pose_clearance
+    from hairgraph_nodes.timeline.transition import assemble, settle
+
+    u, model, T = units(), ModelWithBall(), 60
+    whole = settle(*assemble(u, T, [0.7], rate), u, model, T, 12, 0.7, rate)
+    pts, bnd = keep_poses_outside(
+        whole[0],
+        whole[1],
+        np.broadcast_to(whole[2][:, None], whole[0].shape[:2] + (4, 4)),
+        model.colliders,
+        pose_clearance(model.clearance),
+    )
+    for frames in (np.arange(7, 41), np.array([3, 31, 59])):
+        part = settle(*assemble(u, T, [0.7], rate, frames), u, model, T, 12, 0.7, rate, frames)
+        assert np.array_equal(part[0], whole[0][frames]) and np.array_equal(part[2], whole[2][frames])
+    kw = {"c": 0.7, "c_per_transition": [], "settle_frames": 12, "playback_rate": rate, "ctx": EvalContext("t")}
+    anim = Transition().compute(u, track(T), model, **kw)["animation"]
+    assert np.array_equal(anim.points, pts.astype(np.float32))
+    assert np.array_equal(anim.boundary, bnd.astype(np.float32))
+    assert np.array_equal(anim.head_pose, whole[2].astype(np.float32))
