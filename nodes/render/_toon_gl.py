@@ -218,8 +218,9 @@ _pool_lock = threading.Lock()
 def render_threads() -> ThreadPoolExecutor:
     """This process's threads for drawing chunks at the same time (``EvalContext.map``'s
     ``local_pool``): two where there are two cores or more (one on one core), thread i
-    drawing on display i, so their rasterising runs in parallel (about a tenth off a shot
-    on 2 cores: llvmpipe's own threads leave a core idle between a drawing's passes).
+    drawing on display i, so their rasterising runs in parallel (a quarter off render.toon's
+    time on wind_demo, 2 cores, measured alternating with one thread: llvmpipe's own threads
+    leave a core idle between a drawing's passes).
     The threads, and so their contexts and compiled shaders, live as long as the process."""
     with _pool_lock:
         if not _pool:
