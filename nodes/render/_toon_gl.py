@@ -192,15 +192,22 @@ _failure: list = []  # the reason the first context failed in this process, if i
 
 def context() -> _Context:
     """This thread's context, made on first use (on display 0, or on the display a
-    ``render_threads`` thread was given); raises GLUnavailable (and keeps the reason:
-    later calls raise it again at once) when none can be made."""
+    ``render_threads`` thread was given, display 0 where that one cannot be made);
+    raises GLUnavailable (and keeps the reason: later calls raise it again at once) when
+    none can be made."""
     ctx = getattr(_local, "context", None)
     if ctx is not None:
         return ctx
     if _failure:
         raise GLUnavailable(_failure[0])
+    display = getattr(_local, "display", 0)
     try:
-        ctx = _Context(getattr(_local, "display", 0))
+        try:
+            ctx = _Context(display)
+        except Exception:
+            if display == 0:
+                raise
+            ctx = _Context(0)  # no second display here: this thread shares the first (in turn)
     except GLUnavailable as e:
         _failure.append(str(e))
         raise
