@@ -44,6 +44,8 @@ class LocalExecutor:
         cancelled,
         pool: Executor | None = None,
     ) -> list:
+        items = list(items)
+
         def one(i: int):
             value = disk.get(keys[i]) if disk is not None else None
             if value is None:
@@ -52,7 +54,6 @@ class LocalExecutor:
                     disk.put(keys[i], value)
             return value
 
-        items = list(items)
         out = []
         if pool is None:
             for i in range(len(items)):

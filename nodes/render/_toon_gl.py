@@ -241,6 +241,12 @@ def render_threads() -> ThreadPoolExecutor:
         return _pool[0]
 
 
+def _view_key(camera: Camera, pose: np.ndarray, head_pose: np.ndarray) -> tuple:
+    """What the head's place in a frame depends on: the camera (its ``gl_pose()``, focal
+    length and size) and the head's pose; the head layer and its bounds are kept while it stays."""
+    return (pose.tobytes(), camera.focal_pixels(), camera.width, camera.height, head_pose.tobytes())
+
+
 _SETUP_UNIT = 15  # the texture unit textures are made on (the passes sample units 0 to 3)
 MAX_RADIUS = 254  # outline radii travel between passes as bytes, 255 meaning "none"
 
@@ -435,6 +441,18 @@ class ToonGL:
             raise GLUnavailable(f"a toon framebuffer is incomplete (status {int(status):#x})")
         return fb
 
+    def _geometry_framebuffer(self, w: int, h: int) -> tuple[int, int, int]:
+        """(framebuffer, colour, surface): what the geometry pass draws into, w x h: two
+        RGBA8 textures (llvmpipe fetches that format several times faster than any other,
+        integer and float formats included) and pyrender's 24-bit depth buffer."""
+        GL = self.ctx.GL
+        depth = int(GL.glGenRenderbuffers(1))
+        self._objects["renderbuffers"].append(depth)
+        GL.glBindRenderbuffer(GL.GL_RENDERBUFFER, depth)
+        GL.glRenderbufferStorage(GL.GL_RENDERBUFFER, GL.GL_DEPTH_COMPONENT24, w, h)
+        colour, surface = (self._texture(GL.GL_RGBA8, w, h, GL.GL_RGBA, GL.GL_UNSIGNED_BYTE) for _ in range(2))
+        return self._framebuffer([colour, surface], depth), colour, surface
+
     def _free(self, objects: dict | None) -> None:
         """Delete the GL objects listed in ``objects`` ({"framebuffers": [...], ...})."""
         GL = self.ctx.GL
@@ -460,26 +478,13 @@ class ToonGL:
         w = min(-(-max(cols, self._cap[0]) // 256) * 256, top)
         h = min(-(-max(rows, self._cap[1]) // 256) * 256, top)
         before = {k: list(v) for k, v in self._objects.items()}
-        depth = int(GL.glGenRenderbuffers(1))
-        self._objects["renderbuffers"].append(depth)
-        GL.glBindRenderbuffer(GL.GL_RENDERBUFFER, depth)
-        GL.glRenderbufferStorage(GL.GL_RENDERBUFFER, GL.GL_DEPTH_COMPONENT24, w, h)  # pyrender's depth buffer
         t: dict = {}
-        # Every intermediate is RGBA8: llvmpipe fetches that format several times faster
-        # than any other (integer and float formats included).
-        for name in ("colour", "surface"):
-            t[name] = self._texture(GL.GL_RGBA8, w, h, GL.GL_RGBA, GL.GL_UNSIGNED_BYTE)
-        t["fb_geometry"] = self._framebuffer([t["colour"], t["surface"]], depth)
+        t["fb_geometry"], t["colour"], t["surface"] = self._geometry_framebuffer(w, h)
         # blank buffers, cleared once: what a window starts from outside the head layer
-        blank_depth = int(GL.glGenRenderbuffers(1))
-        self._objects["renderbuffers"].append(blank_depth)
-        GL.glBindRenderbuffer(GL.GL_RENDERBUFFER, blank_depth)
-        GL.glRenderbufferStorage(GL.GL_RENDERBUFFER, GL.GL_DEPTH_COMPONENT24, w, h)
-        blank = [self._texture(GL.GL_RGBA8, w, h, GL.GL_RGBA, GL.GL_UNSIGNED_BYTE) for _ in range(2)]
-        t["fb_blank"] = self._framebuffer(blank, blank_depth)
+        t["fb_blank"] = self._geometry_framebuffer(w, h)[0]
         self._clear_geometry()
-        # the flags and the row distances: one texel per output column (S supersampled
-        # pixels; the distances two where S > 2)
+        # the flags and the row distances, RGBA8 as every intermediate: one texel per
+        # output column (S supersampled pixels; the distances two where S > 2)
         blocks = w // self.s + 1
         t["edges"] = self._texture(GL.GL_RGBA8, blocks, h, GL.GL_RGBA, GL.GL_UNSIGNED_BYTE)
         t["fb_edges"] = self._framebuffer([t["edges"]])
@@ -509,7 +514,7 @@ class ToonGL:
         (the same path whether it was drawn now or before), so a drawing's pixels never
         depend on the drawings rendered before it. ``uniforms(proj)`` sets the geometry
         program's uniforms for a window's projection; pose: the camera's ``gl_pose()``."""
-        key = (pose.tobytes(), camera.focal_pixels(), camera.width, camera.height, hp.tobytes())
+        key = _view_key(camera, pose, hp)
         if self._layer.get("key") == key:
             return self._layer if self._layer["rows"] else None
         GL = self.ctx.GL
@@ -522,13 +527,7 @@ class ToonGL:
             cols_cap, rows_cap = max(cols, cap[0]), max(rows, cap[1])
             w, h = -(-cols_cap // 256) * 256, -(-rows_cap // 256) * 256
             before = {k: list(v) for k, v in self._objects.items()}
-            depth = int(GL.glGenRenderbuffers(1))
-            self._objects["renderbuffers"].append(depth)
-            GL.glBindRenderbuffer(GL.GL_RENDERBUFFER, depth)
-            GL.glRenderbufferStorage(GL.GL_RENDERBUFFER, GL.GL_DEPTH_COMPONENT24, w, h)
-            colour = self._texture(GL.GL_RGBA8, w, h, GL.GL_RGBA, GL.GL_UNSIGNED_BYTE)
-            surface = self._texture(GL.GL_RGBA8, w, h, GL.GL_RGBA, GL.GL_UNSIGNED_BYTE)
-            layer = {"fb": self._framebuffer([colour, surface], depth), "cap": (w, h)}
+            layer = {"fb": self._geometry_framebuffer(w, h)[0], "cap": (w, h)}
             layer["objects"] = {k: [x for x in self._objects[k] if x not in before[k]] for k in before}
         layer.update(key=key, r0=r0, c0=c0, rows=rows, cols=cols)
         self._layer = layer
@@ -548,7 +547,7 @@ class ToonGL:
         drawing's window (those projecting furthest left, right, up and down, and the
         nearest), all of them where a point is behind the camera or off to infinity; kept
         while the camera and the head's pose stay, as the head layer is."""
-        key = (pose.tobytes(), camera.focal_pixels(), camera.width, camera.height, hp.tobytes())
+        key = _view_key(camera, pose, hp)
         if self._bounds.get("key") != key:
             head_world = (self._head_points @ hp[:3, :3].T + hp[:3, 3]).astype(np.float32)
             uv, depth = camera.project(head_world)
@@ -736,7 +735,7 @@ class ToonGL:
         # Where a lock reaches the near plane its cut tube shows its inside, as the
         # reference's double-sided render does: no culling then.
         lock_depth = -(lock_pos @ view[2, :3].astype(np.float32) + np.float32(view[2, 3]))
-        if len(lock_depth) and lock_depth.min() > 1.01 * Z_NEAR:
+        if len(lock_depth) and lock_depth.min() > 1.01 * Z_NEAR:  # a margin for float32 rounding
             GL.glEnable(GL.GL_CULL_FACE)
             GL.glCullFace(GL.GL_BACK)
         GL.glDrawElements(GL.GL_TRIANGLES, self.n_lock_indices, GL.GL_UNSIGNED_INT, ctypes.c_void_p(0))
