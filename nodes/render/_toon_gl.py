@@ -734,7 +734,7 @@ class ToonGL:
         # nearest surface, so culling them draws the same pixels from half the fragments.
         # Where a lock reaches the near plane its cut tube shows its inside, as the
         # reference's double-sided render does: no culling then.
-        lock_depth = -(lock_pos @ view[2, :3].astype(np.float32) + np.float32(view[2, 3]))
+        lock_depth = camera.project(lock_pos, np.float32)[1]  # the one camera core's depth
         if len(lock_depth) and lock_depth.min() > 1.01 * Z_NEAR:  # a margin for float32 rounding
             GL.glEnable(GL.GL_CULL_FACE)
             GL.glCullFace(GL.GL_BACK)
