@@ -343,12 +343,6 @@ class PolishProblem:
         self.target_uv, self.target_angles = target_uv, segment_angles(target_uv)
         self.cam, self.frame, self.clear = cam, frame, clear
         self.every = np.arange(self.B)
-        # the Jacobian's evaluations: every lock 2L + 1 times over (block rows, CSR layout)
-        B, n, m = self.B, self.n, 4 * self.L
-        self._batch = np.tile(self.every, n + 1)
-        self._batch_frame = frame.subset(self._batch)
-        self._indices = (self.every[:, None, None] * n + np.arange(n)[None, None, :]).repeat(m, axis=1).ravel()
-        self._indptr = np.arange(0, B * m * n + 1, n)
 
     def pose(self, x: np.ndarray, lock=None) -> np.ndarray:
         """x: (N, 2L) the angles of the locks ``lock`` ((N,) int; None: all B) -> (N, P, 3) world."""
@@ -374,58 +368,103 @@ class PolishProblem:
             hit = np.maximum(self.clear[lock] - head.distance(q), 0.0)[:, 1:] * (1000.0 * COLLISION_PX_PER_MM)
         return np.concatenate([fit, turn, hit], axis=1)
 
-    def jacobian(self, x: np.ndarray):
-        """x: (B 2L,) -> (B 4L, B 2L) scipy CSR matrix: the residuals' forward differences.
+    def jacobian_blocks(self, x: np.ndarray, lock=None, f0: np.ndarray | None = None) -> np.ndarray:
+        """The residuals' forward differences, lock by lock.
 
-        The Jacobian is block diagonal (locks are independent). scipy's sparse differencing
-        evaluates the residuals once per column group (2L calls over B locks); a lock's
-        rows depend on its own angles only, so here all 2L + 1 evaluations are one call
-        over (2L + 1) B locks, with scipy's step (sqrt(eps) max(1, |x|), signed) and dx:
-        the same matrix, bit for bit (tests/nodes/deform/test_fit.py), in a tenth of the time.
+        x: (N, 2L) float64 angles of the locks ``lock`` ((N,) int; None: all B); f0: (N, 4L)
+        their residuals at x, when known -> (N, 4L, 2L) float64, d row / d angle.
+
+        The Jacobian is block diagonal (locks are independent), so all 2L evaluations are
+        one residual call over 2L N locks, with scipy's step (sqrt(eps) max(1, |x|),
+        signed) and dx: assembled block-diagonally it is scipy's sparse 2-point
+        differencing, bit for bit (tests/nodes/deform/test_fit.py).
         """
-        from scipy.sparse import csr_matrix
-
-        B, n, m = self.B, self.n, 4 * self.L
-        xb = x.reshape(B, n)
-        h = np.finfo(np.float64).eps ** 0.5 * ((xb >= 0) * 2.0 - 1.0) * np.maximum(1.0, np.abs(xb))
+        lock = self.every if lock is None else np.asarray(lock)
+        N, n, m = len(lock), self.n, 4 * self.L
+        h = np.finfo(np.float64).eps ** 0.5 * ((x >= 0) * 2.0 - 1.0) * np.maximum(1.0, np.abs(x))
         col = np.arange(n)
-        trial = np.broadcast_to(xb, (n + 1, B, n)).copy()  # row 0 as given, row 1 + j with angle j moved
-        trial[1 + col, :, col] = xb[:, col].T + h[:, col].T
-        f = self.residuals(trial.reshape(-1, n), self._batch, self._batch_frame).reshape(n + 1, B, m)
-        dx = (xb + h) - xb
-        blocks = (f[1:] - f[0]).transpose(1, 2, 0) / dx[:, None, :]  # (B, 4L, 2L): d row / d angle
-        return csr_matrix((blocks.ravel(), self._indices, self._indptr), shape=(B * m, B * n))
+        trial = np.broadcast_to(x, (n, N, n)).copy()  # row j: angle j moved
+        trial[col, :, col] = x[:, col].T + h[:, col].T
+        batch = np.tile(lock, n)
+        f = self.residuals(trial.reshape(-1, n), batch, self.frame.subset(batch)).reshape(n, N, m)
+        if f0 is None:
+            f0 = self.residuals(x, lock, self.frame.subset(lock))
+        dx = (x + h) - x
+        return (f - f0[None]).transpose(1, 2, 0) / dx[:, None, :]
 
 
 def polish(points: np.ndarray, target_uv: np.ndarray, cam: Camera, frame: HeadFrame, clear: np.ndarray):
     """Refine constructed key poses so Eq. 1's measure of their projection meets the target.
 
     The construction puts the lock's points on the stroke's curve, but its chords and the
-    stroke's differ where their points do; a least-squares fit (scipy's trust-region
-    least_squares) of ``PolishProblem`` over every segment's direction (two angles each,
-    lengths fixed) drives the equal-arc-length resampled projection onto the target
-    points, with a clearance violation weighed as COLLISION_PX_PER_MM pixels per
-    millimetre, so it never buys fit by entering the head.
+    stroke's differ where their points do; a least-squares fit (``levenberg_marquardt``)
+    of ``PolishProblem`` over every segment's direction (two angles each, lengths fixed)
+    drives the equal-arc-length resampled projection onto the target points, with a
+    clearance violation weighed as COLLISION_PX_PER_MM pixels per millimetre, so it never
+    buys fit by entering the head.
     points: (B, P, 3) float64 world (constructed); target_uv: (B, P, 2) float64;
     clear: (B, P) float64 -> points (B, P, 3) float64, each lock kept only if better
     """
-    from scipy.optimize import least_squares
-
     problem = PolishProblem(points, target_uv, cam, frame, clear)
-    B, n = problem.B, problem.n
-    x0 = np.zeros(B * n)
-    sol = least_squares(
-        lambda x: problem.residuals(x.reshape(B, n)).ravel(),
-        x0,
-        jac=problem.jacobian,
-        method="trf",
-        x_scale=0.05,
-        max_nfev=80,
-        ftol=1e-10,
-    )
-    before = (problem.residuals(x0.reshape(B, n)) ** 2).sum(1)
-    after = (problem.residuals(sol.x.reshape(B, n)) ** 2).sum(1)
-    return np.where((after < before)[:, None, None], problem.pose(sol.x.reshape(B, n)), points)
+    x0 = np.zeros((problem.B, problem.n))
+    x, cost = levenberg_marquardt(problem, x0)
+    before = (problem.residuals(x0) ** 2).sum(1)
+    return np.where((cost < before)[:, None, None], problem.pose(x), points)
+
+
+def levenberg_marquardt(
+    problem: PolishProblem, x0: np.ndarray, *, max_iterations: int = 80, ftol: float = 1e-10, damping0: float = 1e-3
+):
+    """Minimise every lock's sum of squared residuals at once: B small problems, one solver.
+
+    x0: (B, 2L) float64 -> x (B, 2L) float64, cost (B,) float64 (sum of squares at x).
+
+    scipy's solvers take one problem at a time: the locks' problems, handed over as one
+    block-diagonal one, made its trust-region steps iterative sparse solves (LSMR) that
+    cost more than everything else of the fit. Here each lock's step is a dense 2L x 2L
+    solve, all locks in one batched call, and each lock has its own damping (Marquardt's
+    scaling by the diagonal of J^T J, Nielsen's update from the gain ratio) and stops on
+    its own when a step gains less than ``ftol`` of its cost; a step that does not lower
+    the cost is never taken.
+    """
+    B, n = x0.shape
+    x = x0.copy()
+    r = problem.residuals(x)
+    cost = (r * r).sum(1)
+    damping = np.full(B, float(damping0))
+    grow = np.full(B, 2.0)
+    active = np.ones(B, bool)
+    eye = np.eye(n)
+    for _ in range(max_iterations):
+        idx = np.flatnonzero(active)
+        if not len(idx):
+            break
+        J = problem.jacobian_blocks(x[idx], idx, r[idx])  # (N, 4L, 2L)
+        g = np.einsum("nmi,nm->ni", J, r[idx])
+        H = np.einsum("nmi,nmj->nij", J, J)
+        diag = np.einsum("nii->ni", H)
+        scale = np.maximum(diag, 1e-12 * diag.max(axis=1, keepdims=True) + 1e-300)
+        A = H + damping[idx, None, None] * scale[:, :, None] * eye
+        step = -np.linalg.solve(A, g[..., None])[..., 0]
+        xt = x[idx] + step
+        rt = problem.residuals(xt, idx, problem.frame.subset(idx))
+        ct = (rt * rt).sum(1)
+        # predicted fall of the sum of squares for the damped Gauss-Newton step
+        predicted = np.maximum((step * (damping[idx, None] * scale * step - g)).sum(1), 1e-300)
+        gain = (cost[idx] - ct) / predicted
+        better = ct < cost[idx]
+        fell = cost[idx] - np.where(better, ct, cost[idx])
+        acc = idx[better]
+        x[acc], r[acc] = xt[better], rt[better]
+        damping[acc] *= np.maximum(1.0 / 3.0, 1.0 - (2.0 * gain[better] - 1.0) ** 3)
+        grow[acc] = 2.0
+        rej = idx[~better]
+        damping[rej] *= grow[rej]
+        grow[rej] *= 2.0
+        done = (better & (fell <= ftol * cost[idx])) | (damping[idx] > 1e12) | (np.abs(g).max(1) < 1e-12)
+        cost[acc] = ct[better]
+        active[idx[done]] = False
+    return x, cost
 
 
 def segment_rotations(before: np.ndarray, after: np.ndarray) -> np.ndarray:

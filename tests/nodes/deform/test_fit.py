@@ -1,5 +1,6 @@
-"""deform._fit.PolishProblem: its batched Jacobian is scipy's own sparse forward differencing,
-bit for bit, so the key-frame fit takes scipy's path at a tenth of the cost."""
+"""deform._fit's key-frame polish: PolishProblem's batched Jacobian is scipy's own sparse
+forward differencing, bit for bit, and the batched Levenberg-Marquardt solver fits each
+lock as well as scipy's least_squares fits that lock alone, never worse than its start."""
 
 from __future__ import annotations
 
@@ -8,8 +9,9 @@ from scipy.optimize._numdiff import approx_derivative
 from scipy.sparse import block_diag
 
 from hairgraph.types import Colliders
+from hairgraph_nodes.common.arc_length import resample_equal_arc
 from hairgraph_nodes.common.cameras import make_camera
-from hairgraph_nodes.deform._fit import HeadFrame, PolishProblem
+from hairgraph_nodes.deform._fit import HeadFrame, PolishProblem, levenberg_marquardt
 
 CAM = make_camera([0.05, 0.0, 0.5], [0.0, -0.05, 0.0], [0.0, 1.0, 0.0], 30.0, 1280, 720)
 
@@ -38,7 +40,7 @@ def test_the_jacobian_is_scipys_sparse_differencing_bit_for_bit():
     assert (problem.residuals(np.zeros((B, n)))[:, 3 * problem.L :] > 0).any()  # a lock inside the clearance
     rng = np.random.default_rng(0)
     for x in (np.zeros(B * n), rng.normal(0.0, 0.2, B * n)):  # the start, and a pose along the way
-        ours = problem.jacobian(x)
+        ours = block_diag(list(problem.jacobian_blocks(x.reshape(B, n))))
         theirs = approx_derivative(fun, x, method="2-point", f0=fun(x), sparsity=sparsity)
         assert ours.shape == theirs.shape == (B * m, B * n)
         assert np.array_equal(ours.toarray(), theirs.toarray())
@@ -54,3 +56,33 @@ def test_a_batched_evaluation_gives_each_lock_its_own_rows():
     lock = np.array([3, 0, 3, 1, 4, 2])
     together = problem.residuals(x[lock], lock, problem.frame.subset(lock))
     assert np.array_equal(together, alone[lock])
+
+
+def test_the_batched_solver_fits_each_lock_as_well_as_scipy_fits_it_alone():
+    from scipy.optimize import least_squares
+
+    # targets some pose of the same locks draws (the projection of turned segments, resampled
+    # as strokes are), so each lock has a fit to find; no head in the way
+    base = _problem(B=6, seed=5)
+    B, n = base.B, base.n
+    turned = base.pose(np.random.default_rng(2).normal(0.0, 0.15, (B, n)))
+    uv, _ = CAM.project(turned)
+    free = HeadFrame(np.tile(np.eye(4), (B, 1, 1)), None)
+    problem = PolishProblem(base.pose(np.zeros((B, n))), resample_equal_arc(uv), CAM, free, np.zeros((B, n // 2 + 1)))
+    x0 = np.zeros((B, n))
+    start = (problem.residuals(x0) ** 2).sum(1)
+    x, cost = levenberg_marquardt(problem, x0)
+    assert np.allclose(cost, (problem.residuals(x) ** 2).sum(1))  # the cost it reports is x's
+    assert np.all(cost < 1e-3 * start)
+    for b in range(B):  # the same lock as a problem of its own, scipy's trust-region solver
+        lock = np.array([b])
+        head = problem.frame.subset(lock)
+        sol = least_squares(
+            lambda v, lock=lock, head=head: problem.residuals(v[None], lock, head)[0],
+            np.zeros(n),
+            jac=lambda v, lock=lock: problem.jacobian_blocks(v[None], lock)[0],
+            method="trf",
+            max_nfev=200,
+            ftol=1e-12,
+        )
+        assert cost[b] <= max(1.05 * (2.0 * sol.cost), 1e-4), (b, cost[b], 2.0 * sol.cost)
