@@ -154,13 +154,15 @@ class EvalContext:
                 return value
         return None
 
-    def store_piece(self, content_digest: str, value) -> None:
-        """Keep a piece made now (see ``lookup_piece``) in the memory and disk caches."""
+    def store_piece(self, content_digest: str, value, *, disk: bool = True) -> None:
+        """Keep a piece made now (see ``lookup_piece``) in the memory and disk caches;
+        ``disk=False`` keeps it in memory only, for pieces that are cheaper to make again
+        than to store (an edit in the same session still finds them)."""
         key = self._piece_key(content_digest)
         self.pieces["computed"] += 1
         if self._memory is not None:
             self._memory.put(key, value)
-        if self._disk is not None:
+        if disk and self._disk is not None:
             self._disk.put(key, value)
 
     # files ---------------------------------------------------------------------

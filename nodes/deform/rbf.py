@@ -27,6 +27,7 @@ from hairgraph.types.sketch import DeformedUnits, MatchResult, Sketches, segment
 
 from ..common.arc_length import resample_equal_arc
 from ..common.colliders import keep_poses_outside, pose_clearance
+from ..common.digest import digest
 from ._fit import HeadFrame, apply_segment_rotations, fit_to_stroke, segment_rotations
 from ._rbf import rbf_correction
 
@@ -133,7 +134,28 @@ def recentre_boundary(points: np.ndarray, boundary: np.ndarray, key: np.ndarray)
     return boundary - (w[..., None, None] * lag)[..., None, :]
 
 
-@node("deform.rbf", version=2, category="Deform")
+def key_digest(shared: str, db: MotionDB, sketch, seq, frm, sketched, lead: int) -> str:
+    """The digest of everything one key frame's ``deform_key`` reads: the shared part
+    (colliders, clearance, r, smoothing), the chosen units' slices of the database, the
+    sketch (strokes and camera) and the choices. seq, frm: (K,) int64; sketched: (K,) bool."""
+    lk = np.arange(len(seq))
+    return digest(
+        shared,
+        np.asarray(db.points[seq, :, lk]),
+        np.asarray(db.boundary[seq, :, lk]),
+        np.asarray(db.head_pose[seq]),
+        sketch.camera,
+        sketch.points,
+        sketch.lock_index,
+        seq,
+        frm,
+        sketched,
+        int(lead),
+        prefix=b"deform-key|",
+    )
+
+
+@node("deform.rbf", version=3, category="Deform")
 class DeformRBF:
     """Paper Eq. 3: bend each key frame's matched unit onto its sketch, lengths kept, hair
     outside the head.
@@ -162,12 +184,21 @@ class DeformRBF:
         bnd = np.empty((M, F, K, P, 2, 3))
         head = np.empty((M, F, 4, 4))
         offs = np.empty((M, K, P - 1))
+        # Each key frame is a piece of its own, kept by the digest of what it is made of:
+        # an edit of one sketch fits that key frame again, and the others are reused.
+        shared = digest(db.colliders, db.clearance, float(r), float(smoothing), prefix=b"deform-shared|")
         for m, sk in enumerate(sketches.sketches):
             ctx.progress(m / M, f"key frame {sk.frame}")
             lead = int(sk.lock_index[0])
-            pts[m], bnd[m], offs[m], trouble = deform_key(
-                db, sk, matches.sequence[m], matches.frame[m], matches.sketched[m], r, smoothing, lead
-            )
+            choice = (matches.sequence[m], matches.frame[m], matches.sketched[m])
+            d = key_digest(shared, db, sk, *choice, lead)
+            piece = ctx.lookup_piece(d)
+            if piece is None:
+                points, boundary, offsets, trouble = deform_key(db, sk, *choice, r, smoothing, lead)
+                piece = {"points": points, "boundary": boundary, "offsets": offsets, "trouble": trouble}
+                ctx.store_piece(d, piece)
+            pts[m], bnd[m], offs[m] = piece["points"], piece["boundary"], piece["offsets"]
+            trouble = piece["trouble"]
             head[m] = db.head_pose[matches.sequence[m, lead]]
             for k, why in trouble:
                 ctx.warn(f"key frame {sk.frame}, lock {db.lock_ids[k]!r}: {why}")

@@ -15,6 +15,7 @@ from hairgraph.types import MotionDB
 from hairgraph.types.animation import CameraError
 from hairgraph.types.sketch import Projection, Sketches
 
+from ..common.digest import digest
 from ._project import project_database
 
 
@@ -42,14 +43,25 @@ class MatchProject:
         uv = np.empty((M, S, F, K, L + 1, 2), np.float32)
         codes = np.empty((M, K, L, S * F), np.uint16)
         behind = np.zeros(M, np.int64)
+        # Each key camera's projection is a piece of its own, kept in memory only (making
+        # it again is cheaper than storing it): an edit of a stroke, which leaves the key
+        # cameras as they were, projects nothing again.
+        points_digest = digest(np.asarray(db.points), prefix=b"project-db|")
         for m, sk in enumerate(sketches.sketches):
             try:
                 sk.camera.basis(where=f"sketch {sk.source} camera")
             except CameraError as e:
                 raise NodeInputError(str(e)) from None
-            uv[m], codes[m], behind[m] = project_database(
-                db.points, sk.camera, progress=lambda f, m=m, kf=sk.frame: ctx.progress((m + f) / M, f"key frame {kf}")
-            )
+            d = digest(points_digest, sk.camera, prefix=b"project-key|")
+            piece = ctx.lookup_piece(d)
+            if piece is None:
+                piece = project_database(
+                    db.points,
+                    sk.camera,
+                    progress=lambda f, m=m, kf=sk.frame: ctx.progress((m + f) / M, f"key frame {kf}"),
+                )
+                ctx.store_piece(d, piece, disk=False)
+            uv[m], codes[m], behind[m] = piece
             if behind[m]:
                 ctx.warn(f"key frame {sk.frame}: {behind[m]} database points lie behind the camera")
         roots = np.asarray(db.points[0, 0, :, 0], np.float64)

@@ -20,6 +20,7 @@ from hairgraph.types import Animation, Camera, HeadMesh
 from hairgraph.types.animation import CameraError
 from hairgraph.types.render import Frames, ThicknessMeshes
 
+from ..common.digest import digest_update
 from ._toon import (
     FIRST_LOCK_ID,
     HEAD_ID,
@@ -391,26 +392,13 @@ class Toon:
         return {"frames": Frames(images=stacked, frame_image=frame_image.astype(np.int32), fps=float(animation.fps))}
 
 
-def _digest_update(h, value) -> None:
-    if isinstance(value, np.ndarray):
-        a = np.ascontiguousarray(value)
-        h.update(f"{a.dtype.str}{a.shape}".encode())
-        h.update(a.tobytes())
-    elif isinstance(value, dict):
-        for k in sorted(value):
-            h.update(str(k).encode())
-            _digest_update(h, value[k])
-    else:
-        h.update(repr(value).encode())
-
-
 def _shot_digest(common: dict, with_head: bool) -> bytes:
     """SHA-256 of what every drawing of the shot shares: size, style, palette, background,
     topology, ids, the head and its colours (the ``common`` part of a chunk's job)."""
     import hashlib
 
     h = hashlib.sha256(b"toon-shot|" + (b"head" if with_head else b"no head"))
-    _digest_update(h, common)
+    digest_update(h, common)
     return h.digest()
 
 
@@ -428,7 +416,7 @@ def _drawing_digest(shot: bytes, meshes: ThicknessMeshes, row: int, cams, head_p
         np.float64(cams.fov_deg[frame]),
         head_pose[frame],
     ):
-        _digest_update(h, np.asarray(a))
+        digest_update(h, np.asarray(a))
     return h.hexdigest()
 
 
