@@ -25,6 +25,7 @@ from hairgraph.types.sketch import segment_angles, wrap_angle
 
 from ..common.arc_length import resample_equal_arc
 from ..common.colliders import push_onto_sphere
+from ..common.vectors import cross
 
 OCCLUSION_SAMPLES = 24
 OCCLUDED_DEPTH = 5e-4  # m: a sight line this far inside the head is blocked
@@ -314,6 +315,9 @@ def fit_to_stroke(
 
 COLLISION_PX_PER_MM = 20.0  # weight of a clearance violation against a pixel of misfit
 ANGLE_PX_PER_RAD = 100.0  # weight of an Eq. 1 angle misfit against a pixel
+# a lock whose sum of squared residuals is this low (px^2: a hundredth of a pixel over its
+# points) is done: further steps cannot show
+INVISIBLE_MISFIT = 1e-2
 
 
 class PolishProblem:
@@ -424,8 +428,8 @@ def levenberg_marquardt(
     cost more than everything else of the fit. Here each lock's step is a dense 2L x 2L
     solve, all locks in one batched call, and each lock has its own damping (Marquardt's
     scaling by the diagonal of J^T J, Nielsen's update from the gain ratio) and stops on
-    its own when a step gains less than ``ftol`` of its cost; a step that does not lower
-    the cost is never taken.
+    its own when a step gains less than ``ftol`` of its cost or its misfit is invisible
+    (INVISIBLE_MISFIT); a step that does not lower the cost is never taken.
     """
     B, n = x0.shape
     x = x0.copy()
@@ -462,6 +466,7 @@ def levenberg_marquardt(
         damping[rej] *= grow[rej]
         grow[rej] *= 2.0
         done = (better & (fell <= ftol * cost[idx])) | (damping[idx] > 1e12) | (np.abs(g).max(1) < 1e-12)
+        done |= better & (ct <= INVISIBLE_MISFIT)
         cost[acc] = ct[better]
         active[idx[done]] = False
     return x, cost
@@ -487,7 +492,7 @@ def rotate_by(v: np.ndarray, rotvec: np.ndarray) -> np.ndarray:
     ang = np.linalg.norm(rotvec, axis=-1, keepdims=True)
     k = rotvec / np.maximum(ang, 1e-300)
     c, s = np.cos(ang), np.sin(ang)
-    return v * c + np.cross(k, v) * s + k * (k * v).sum(-1, keepdims=True) * (1.0 - c)
+    return v * c + cross(k, v) * s + k * (k * v).sum(-1, keepdims=True) * (1.0 - c)
 
 
 def apply_segment_rotations(points: np.ndarray, boundary: np.ndarray, rotvec: np.ndarray):

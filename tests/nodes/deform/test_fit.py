@@ -11,7 +11,7 @@ from scipy.sparse import block_diag
 from hairgraph.types import Colliders
 from hairgraph_nodes.common.arc_length import resample_equal_arc
 from hairgraph_nodes.common.cameras import make_camera
-from hairgraph_nodes.deform._fit import HeadFrame, PolishProblem, levenberg_marquardt
+from hairgraph_nodes.deform._fit import INVISIBLE_MISFIT, HeadFrame, PolishProblem, levenberg_marquardt
 
 CAM = make_camera([0.05, 0.0, 0.5], [0.0, -0.05, 0.0], [0.0, 1.0, 0.0], 30.0, 1280, 720)
 
@@ -73,7 +73,7 @@ def test_the_batched_solver_fits_each_lock_as_well_as_scipy_fits_it_alone():
     start = (problem.residuals(x0) ** 2).sum(1)
     x, cost = levenberg_marquardt(problem, x0)
     assert np.allclose(cost, (problem.residuals(x) ** 2).sum(1))  # the cost it reports is x's
-    assert np.all(cost < 1e-3 * start)
+    assert np.all((cost < 1e-3 * start) | (cost <= INVISIBLE_MISFIT))
     for b in range(B):  # the same lock as a problem of its own, scipy's trust-region solver
         lock = np.array([b])
         head = problem.frame.subset(lock)
@@ -85,4 +85,4 @@ def test_the_batched_solver_fits_each_lock_as_well_as_scipy_fits_it_alone():
             max_nfev=200,
             ftol=1e-12,
         )
-        assert cost[b] <= max(1.05 * (2.0 * sol.cost), 1e-4), (b, cost[b], 2.0 * sol.cost)
+        assert cost[b] <= max(1.05 * (2.0 * sol.cost), INVISIBLE_MISFIT), (b, cost[b], 2.0 * sol.cost)
