@@ -215,3 +215,14 @@ def test_toon_renderer_draws_where_the_camera_projects(name):
             assert np.abs(full[full > 0] - z).max() < 1e-3 * z  # pyrender's depth is the view depth
     finally:
         renderer.close()
+
+
+def test_the_kept_basis_follows_the_camera_and_cannot_be_spoiled():
+    cam = Camera(np.array([0.0, 0.1, 1.0]), np.zeros(3), np.array([0.0, 1.0, 0.0]), 40.0, 320, 240)
+    first = cam.basis()
+    first[:] = 0.0  # a caller writing into what it was given
+    assert np.allclose(np.linalg.norm(cam.basis(), axis=1), 1.0)
+    cam.position[0] = 0.5  # the camera's own array written in place
+    fresh = Camera(np.array([0.5, 0.1, 1.0]), np.zeros(3), np.array([0.0, 1.0, 0.0]), 40.0, 320, 240)
+    assert np.array_equal(cam.basis(), fresh.basis())
+    assert cam.project(np.zeros(3))[0].tolist() == fresh.project(np.zeros(3))[0].tolist()

@@ -1,24 +1,43 @@
-"""``hairgraph bench editor``: the animator's loop, from an edit of c to the frame on screen.
+"""``hairgraph bench editor``: the animator's loop, from an edit to the frame on screen.
 
-This module owns the one figure the editor's frame-first evaluation is for: with
-wind_demo open in the editor (offscreen) and frame 30 in the frame viewer, the time
-from changing ``timeline.transition``'s c to that frame being redrawn in the viewer
-(``frames_shown``, after the viewers refreshed and the events were processed), against
-its peer measured in the same run: the time until the whole shot is rendered, which is
-when the viewer showed a frame before frames were evaluated first. Medians over
-repeats, each with another c, so every repeat recomputes the transition and what
-follows it.
+This module owns the figures the editor's frame-first evaluation is for: with a copy
+of wind_demo open in the editor (offscreen) and frame 30 in the frame viewer, the time
+from an edit to that frame being redrawn in the viewer (``frames_shown``, after the
+viewers refreshed and the events were processed), against its peer measured in the
+same run: the time until the whole shot is rendered, which is when the viewer showed a
+frame before frames were evaluated first. Three edits, the animator's three: changing
+``timeline.transition``'s c; moving the tip of a stroke of the key sketch at frame 32
+and saving the sketch file (as the sketch tool does); moving the key camera. Medians
+over repeats, each edit to another value, so every repeat recomputes what it changes.
 """
 
 from __future__ import annotations
 
+import json
 import os
+import shutil
 import statistics
 import tempfile
 import time
 from pathlib import Path
 
 VIEWED_FRAME = 30
+EDITED_SKETCH = "sketches/wind_2.sketch.json"  # the key frame at 32, beside the viewed frame
+EDITS = ("change_c", "edit_sketch", "move_camera")
+
+
+def _edit(w, kind: str, i: int, graph_dir: Path, start: dict) -> None:
+    """Make edit ``kind`` number ``i`` (each repeat another value) in the editor window ``w``."""
+    if kind == "change_c":
+        w.graph.set("transition.c", start["c"] * (0.5 + 0.1 * i))
+    elif kind == "edit_sketch":
+        doc = json.loads(json.dumps(start["sketch"]))
+        lock = sorted(doc["strands"])[0]
+        doc["strands"][lock][-1][0] += 4.0 * (i + 1)  # the tip, some pixels to the right
+        (graph_dir / EDITED_SKETCH).write_text(json.dumps(doc, indent=1) + "\n")
+    else:
+        x, y, z = start["camera"]
+        w.graph.set("camera.position", [x + 0.004 * (i + 1), y, z])
 
 
 def run_editor_bench(repeats: int = 3) -> dict:
@@ -33,13 +52,18 @@ def run_editor_bench(repeats: int = 3) -> dict:
 
     from .app import MainWindow
 
-    path = Path(__file__).resolve().parents[2] / "graphs" / "wind_demo.hgraph"
-    if not path.exists():
+    shipped = Path(__file__).resolve().parents[2] / "graphs"
+    if not (shipped / "wind_demo.hgraph").exists():
         from ..errors import InputError
 
-        raise InputError(f"{path} is not here: the editor benchmark runs in a checkout of hairgraph")
+        raise InputError(
+            f"{shipped / 'wind_demo.hgraph'} is not here: the editor benchmark runs in a checkout of hairgraph"
+        )
     app = QApplication.instance() or QApplication([])
     with tempfile.TemporaryDirectory(prefix="hairgraph-bench-editor-") as tmp:
+        graph_dir = Path(tmp) / "graphs"  # a copy: the sketch edit writes its file
+        shutil.copytree(shipped, graph_dir)
+        path = graph_dir / "wind_demo.hgraph"
         settings = QSettings(str(Path(tmp) / "settings.ini"), QSettings.IniFormat)
         w = MainWindow(settings=settings, recovery_dir=Path(tmp) / "recovery", auto_eval=False)
         w.show()
@@ -53,38 +77,54 @@ def run_editor_bench(repeats: int = 3) -> dict:
             if failed:
                 raise RuntimeError(f"wind_demo did not evaluate in the editor: {failed} not ok")
             w.frame_viewer.slider.setValue(VIEWED_FRAME)
-            firsts, wholes = [], []
+            firsts: dict[str, list[float]] = {k: [] for k in EDITS}
+            wholes: dict[str, list[float]] = {k: [] for k in EDITS}
             marks: dict[str, float] = {}
             w.frames_shown.connect(lambda _f: marks.setdefault("shown", time.perf_counter()))
-            c0 = float(w.graph.get("transition.c"))
+            start = {
+                "c": float(w.graph.get("transition.c")),
+                "sketch": json.loads((graph_dir / EDITED_SKETCH).read_text()),
+                "camera": [float(v) for v in w.graph.get("camera.position")],
+            }
             for i in range(max(1, int(repeats))):
-                marks.clear()
-                t0 = time.perf_counter()
-                w.graph.set("transition.c", c0 * (0.5 + 0.1 * i))
-                w.evaluate_now()
-                loop = QEventLoop()
-                w.frames_shown.connect(loop.quit)
-                QTimer.singleShot(600_000, loop.quit)
-                loop.exec()
-                w.frames_shown.disconnect(loop.quit)
-                app.processEvents()  # the repaint of the viewer
-                firsts.append(marks.get("shown", time.perf_counter()) - t0)
-                status = w.wait_for_evaluation(1800)
-                if status != "ok":
-                    raise RuntimeError(f"wind_demo did not re-evaluate in the editor: {status}")
-                wholes.append(time.perf_counter() - t0)
+                for kind in EDITS:
+                    marks.clear()
+                    t0 = time.perf_counter()
+                    _edit(w, kind, i, graph_dir, start)
+                    w.evaluate_now()
+                    loop = QEventLoop()
+                    w.frames_shown.connect(loop.quit)
+                    QTimer.singleShot(600_000, loop.quit)
+                    loop.exec()
+                    w.frames_shown.disconnect(loop.quit)
+                    app.processEvents()  # the repaint of the viewer
+                    firsts[kind].append(marks.get("shown", time.perf_counter()) - t0)
+                    status = w.wait_for_evaluation(1800)
+                    if status != "ok":
+                        raise RuntimeError(f"wind_demo did not re-evaluate in the editor after {kind}: {status}")
+                    wholes[kind].append(time.perf_counter() - t0)
         finally:
             w.worker.stop()
             w.close()
-    first, whole = statistics.median(firsts), statistics.median(wholes)
-    n = len(firsts)
+    results, ratios = {}, {}
+    for kind in EDITS:
+        first, whole = statistics.median(firsts[kind]), statistics.median(wholes[kind])
+        n = len(firsts[kind])
+        results[f"{kind}_to_viewed_frame"] = {"seconds": first, "rate": 1.0 / first, "unit": "edits/s", "repeats": n}
+        results[f"{kind}_to_whole_shot"] = {"seconds": whole, "rate": 1.0 / whole, "unit": "edits/s", "repeats": n}
+        ratios[f"{kind}_to_whole_shot/{kind}_to_viewed_frame"] = whole / first
     return {
         "bench": "editor",
         "machine": hairgraph.bench.machine_info(),
-        "results": {
-            "change_c_to_viewed_frame": {"seconds": first, "rate": 1.0 / first, "unit": "edits/s", "repeats": n},
-            "change_c_to_whole_shot": {"seconds": whole, "rate": 1.0 / whole, "unit": "edits/s", "repeats": n},
+        "results": results,
+        "ratios": ratios,
+        "info": {
+            "graph": "graphs/wind_demo.hgraph",
+            "viewed_frame": VIEWED_FRAME,
+            "edits": {
+                "change_c": "timeline.transition c times 0.5, 0.6, ... per repeat",
+                "edit_sketch": f"the tip of a stroke of {EDITED_SKETCH} (key frame 32) 4 px further right per repeat",
+                "move_camera": "camera.key position 4 mm further right per repeat",
+            },
         },
-        "ratios": {"change_c_to_whole_shot/change_c_to_viewed_frame": whole / first},
-        "info": {"graph": "graphs/wind_demo.hgraph", "viewed_frame": VIEWED_FRAME},
     }

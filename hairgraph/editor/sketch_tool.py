@@ -292,6 +292,11 @@ class SketchTool(QMainWindow):
         self.status.setText(
             f"saved {self.path}" + (f" (skipped {', '.join(short)}: fewer than 2 points)" if short else "")
         )
+        # A saved sketch is an input file of the graph (sketch.load fingerprints its
+        # content): evaluate again, so the key frame it draws is fitted and shown.
+        live = getattr(self.window_, "live", None)
+        if live is not None:
+            live.schedule_eval()
         return self.path
 
     def save(self):

@@ -27,6 +27,12 @@ class CameraError(ValueError):
     """A camera that cannot project (no view direction, up along the view, bad fov/size)."""
 
 
+# Camera.basis of the cameras seen last, by (position, target, up) bytes: a bounded
+# table of pure results (a miss recomputes), shared by threads (a dict's get and set are atomic).
+_BASES: dict[bytes, np.ndarray] = {}
+_BASES_KEPT = 4096
+
+
 @wire
 class Camera:
     """One key camera.
@@ -49,6 +55,13 @@ class Camera:
         """(3, 3) float64 rows: right (+u), down (+v), forward (the view direction), unit
         vectors in world space. Raises CameraError (naming ``where``) when the camera
         looks nowhere (position = target) or ``up`` is zero or along the view."""
+        # Kept by the position, target and up it was made from (by value: a frozen
+        # dataclass's arrays can still be written in place): the fits project through
+        # one camera thousands of times, and the basis cost more than the points.
+        made_from = b"".join(np.asarray(v, np.float64).tobytes() for v in (self.position, self.target, self.up))
+        kept = _BASES.get(made_from)
+        if kept is not None:
+            return kept.copy()
         fwd = np.asarray(self.target, np.float64) - np.asarray(self.position, np.float64)
         n = float(np.linalg.norm(fwd))
         if not math.isfinite(n) or n < 1e-9:
@@ -66,7 +79,11 @@ class Camera:
             raise CameraError(f"{where}: up {np.asarray(self.up).tolist()} is parallel to the view direction")
         right /= nr
         down = np.cross(fwd, right)
-        return np.stack([right, down, fwd])
+        basis = np.stack([right, down, fwd])
+        if len(_BASES) >= _BASES_KEPT:
+            _BASES.clear()
+        _BASES[made_from] = basis
+        return basis.copy()
 
     def focal_pixels(self) -> float:
         """The focal length in pixels, (height / 2) / tan(fov_deg / 2)."""

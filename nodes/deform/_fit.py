@@ -30,6 +30,7 @@ from ..common.vectors import cross
 OCCLUSION_SAMPLES = 24
 OCCLUDED_DEPTH = 5e-4  # m: a sight line this far inside the head is blocked
 NEAR_POINT_GAP = 0.01  # m: the sight line's last centimetre is the lock's own neighbourhood
+GUESS_BRACKET = 1.0 / 128.0  # the first bracket of a too-long stroke's scale: its guess +- this fraction
 
 
 def pixel_rays(uv: np.ndarray, cam: Camera) -> np.ndarray:
@@ -118,13 +119,19 @@ def push_out(p: np.ndarray, parent: np.ndarray, length: np.ndarray, frame: HeadF
     return frame.to_world(x)
 
 
-def along_polyline(poly: np.ndarray, s: np.ndarray) -> np.ndarray:
+def polyline_lengths(poly: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """poly: (B, P, 2) float64 -> segment lengths (B, P-1) and arc length at each point (B, P)."""
+    seg = np.linalg.norm(np.diff(poly, axis=1), axis=-1)
+    return seg, np.concatenate([np.zeros((len(poly), 1)), np.cumsum(seg, axis=1)], axis=1)
+
+
+def along_polyline(poly: np.ndarray, s: np.ndarray, lengths=None) -> np.ndarray:
     """Points at arc lengths s along polylines (clamped to their ends).
 
-    poly: (B, P, 2) float64, s: (B, Q) float64 -> (B, Q, 2) float64
+    poly: (B, P, 2) float64, s: (B, Q) float64 -> (B, Q, 2) float64; lengths: the
+    polylines' ``polyline_lengths`` when known (a construction asks thousands of times)
     """
-    seg = np.linalg.norm(np.diff(poly, axis=1), axis=-1)  # (B, P-1)
-    cum = np.concatenate([np.zeros((len(poly), 1)), np.cumsum(seg, axis=1)], axis=1)
+    seg, cum = polyline_lengths(poly) if lengths is None else lengths
     s = np.clip(s, 0.0, cum[:, -1:])
     i = np.clip((cum[:, None, :] <= s[:, :, None]).sum(-1) - 1, 0, poly.shape[1] - 2)  # (B, Q)
     c0 = np.take_along_axis(cum, i, 1)
@@ -171,7 +178,8 @@ def build_along_rays(
     float64 pixels, the target polyline, its first point on the projected root;
     clear: (B, P) float64; alpha: (B,) float64
     returns: new points (B, P, 3) float64, reached (B,) bool (every segment met its
-    ray), outside (B,) bool, visible (B,) bool (for every placed point)
+    ray), outside (B,) bool, visible (B,) bool (for every placed point), covered (B,)
+    float64 (px of the scaled stroke the segments advanced along)
 
     The targets are absolute (not relative to the point just placed), so a segment that
     had to leave its ray to stay outside the head lets the next ones come back onto the
@@ -188,7 +196,8 @@ def build_along_rays(
     own_uv, depth = cam.project(points)
     own = np.maximum(np.linalg.norm(np.diff(own_uv, axis=1), axis=-1), 1e-9)  # (B, L)
     poly = target_uv[:, :1] + alpha[:, None, None] * (target_uv - target_uv[:, :1])
-    total = np.linalg.norm(np.diff(poly, axis=1), axis=-1).sum(1)
+    lengths = polyline_lengths(poly)
+    total = lengths[0].sum(1)
     plan = plan_advances(own, length, 0.5 * (depth[:, 1:] + depth[:, :-1]), cam.focal_pixels(), total)
     plan_left = np.cumsum(plan[:, ::-1], axis=1)[:, ::-1]
     sigma = np.zeros(B)
@@ -203,7 +212,7 @@ def build_along_rays(
         w = out[:, j] - eye
 
         def reachable(adv, j=j, w=w, sigma=sigma):
-            r = pixel_rays(along_polyline(poly, (sigma + adv)[:, None])[:, 0], cam)
+            r = pixel_rays(along_polyline(poly, (sigma + adv)[:, None], lengths)[:, 0], cam)
             b = (r * w).sum(-1)
             return b * b - (w * w).sum(-1) + length[:, j] ** 2 >= 0.0
 
@@ -215,7 +224,7 @@ def build_along_rays(
                 lo, hi = np.where(ok, mid, lo), np.where(ok, hi, mid)
         adv = np.where(full, want, lo)
         sigma = sigma + adv
-        ray = pixel_rays(along_polyline(poly, sigma[:, None])[:, 0], cam)
+        ray = pixel_rays(along_polyline(poly, sigma[:, None], lengths)[:, 0], cam)
         near, far, reach = _candidates(out[:, j], ray, eye, length[:, j])
         score, ok_out, ok_vis = [], [], []
         for c in (near, far):
@@ -239,7 +248,7 @@ def build_along_rays(
         outside &= placed_out
         visible &= np.where(take_far, ok_vis[1], ok_vis[0])
     reached &= sigma >= total - 1e-6
-    return out, reached, outside, visible
+    return out, reached, outside, visible, sigma
 
 
 def smooth_polyline(poly: np.ndarray, per_segment: int = 8) -> np.ndarray:
@@ -265,21 +274,38 @@ def _fit_once(points, target_uv, cam, frame, clear, bisections):
     target_uv = smooth_polyline(target_uv)
     B = points.shape[0]
     alpha = np.ones(B)
-    best, reached, outside, visible = build_along_rays(points, target_uv, cam, frame, clear, alpha)
+    best, reached, outside, visible, covered = build_along_rays(points, target_uv, cam, frame, clear, alpha)
     short = ~reached
     if np.any(short):  # the stroke is longer than the lock can look: scale it about the root
         idx = np.flatnonzero(short)
-        lo, hi = np.zeros(len(idx)), np.ones(len(idx))
         sub = (points[idx], target_uv[idx], cam, frame.subset(idx), clear[idx])
-        keep = build_along_rays(*sub, np.full(len(idx), 1e-3))
-        for _ in range(bisections):
-            mid = 0.5 * (lo + hi)
-            res = build_along_rays(*sub, mid)
-            ok = res[1]
-            lo = np.where(ok, mid, lo)
-            hi = np.where(ok, hi, mid)
-            for dst, src in zip(keep, res):
+        lo, hi = np.full(len(idx), 1e-3), np.ones(len(idx))
+        keep = list(build_along_rays(*sub, lo)[:4])
+
+        def trial(a):
+            """Build at scale ``a`` and narrow each lock's bracket [lo, hi] by the outcome."""
+            res = build_along_rays(*sub, a)
+            ok = res[1] & (a > lo) & (a < hi)
+            for dst, src in zip(keep, res[:4]):
                 dst[ok] = src[ok]
+            lo[ok] = a[ok]
+            narrower = ~res[1] & (a > lo) & (a < hi)
+            hi[narrower] = a[narrower]
+            return res[1]
+
+        # The image length the lock covered at full scale, over the stroke's, is where the
+        # largest reachable scale usually lies: the bracket is first drawn tight about it
+        # (a few builds instead of a dozen), then bisected to the same width as a
+        # bisection of [0, 1] in ``bisections`` steps.
+        total = polyline_lengths(target_uv[idx])[0].sum(1)
+        guess = np.clip(covered[idx] / np.maximum(total, 1e-12), 2e-3, 1.0 - 1e-6)
+        ok = trial(guess)
+        trial(np.clip(np.where(ok, guess * (1.0 + GUESS_BRACKET), guess * (1.0 - GUESS_BRACKET)), lo, hi))
+        width = 0.5**bisections
+        for _ in range(bisections):
+            if np.all(hi - lo <= width):
+                break
+            trial(0.5 * (lo + hi))
         best[idx], outside[idx], visible[idx] = keep[0], keep[2], keep[3]
         alpha[idx] = lo
     return best, alpha, outside, visible
