@@ -84,6 +84,50 @@ class Colliders:
         normal = grad / np.maximum(norm, 1e-30)
         return d + outside, normal
 
+    def sdf_distance_only(self, points: np.ndarray) -> np.ndarray:
+        """``sdf_distance``'s distance without the normal: (..., 3) float64 head space ->
+        (...,) float64 metres, the same arithmetic, so the same bits. The fits ask for
+        the distance of thousands of trial poses and never for the normal; the eight
+        corners are gathered through one flat index."""
+        p = np.asarray(points, dtype=np.float64)
+        n = np.array(self.sdf.shape)
+        g = (p - self.sdf_origin) / self.sdf_cell
+        gc = np.clip(g, 0.0, n - 1.0)
+        outside = np.linalg.norm(g - gc, axis=-1) * self.sdf_cell
+        i0 = np.minimum(np.floor(gc).astype(np.int64), n - 2)
+        t = gc - i0
+        flat = self.sdf.reshape(-1)
+        sy, sx = n[2], n[1] * n[2]
+        base = i0[..., 0] * sx + i0[..., 1] * sy + i0[..., 2]
+
+        def corner(dx, dy, dz):
+            return flat.take(base + (dx * sx + dy * sy + dz)).astype(np.float64)
+
+        tx, ty, tz = t[..., 0], t[..., 1], t[..., 2]
+        c000, c001 = corner(0, 0, 0), corner(0, 0, 1)
+        c00 = c000 + tz * (c001 - c000)
+        c010, c011 = corner(0, 1, 0), corner(0, 1, 1)
+        c01 = c010 + tz * (c011 - c010)
+        c100, c101 = corner(1, 0, 0), corner(1, 0, 1)
+        c10 = c100 + tz * (c101 - c100)
+        c110, c111 = corner(1, 1, 0), corner(1, 1, 1)
+        c11 = c110 + tz * (c111 - c110)
+        c0 = c00 + ty * (c01 - c00)
+        c1 = c10 + ty * (c11 - c10)
+        return c0 + tx * (c1 - c0) + outside
+
+    def distance(self, points: np.ndarray) -> np.ndarray:
+        """``signed_distance`` without the normal: (..., 3) float64 head space -> (...,)
+        float64 (+inf with no collider at all), the same values."""
+        p = np.asarray(points, dtype=np.float64)
+        best = np.full(p.shape[:-1], np.inf)
+        parts = ([self.sdf_distance_only(p)] if self.has_sdf else []) + [
+            self.capsule_distance(p, i)[0] for i in range(self.n_capsules)
+        ]
+        for d in parts:  # as signed_distance picks the nearest
+            best = np.where(d < best, d, best)
+        return best
+
     def capsule_distance(self, points: np.ndarray, index: int) -> tuple[np.ndarray, np.ndarray]:
         """Signed distance to user collider ``index`` and its outward normal.
 

@@ -166,7 +166,7 @@ def clearance(colliders: Colliders, rest_points: np.ndarray, thickness: np.ndarr
     rest_points: (K, P, 3) float64, head space; thickness: (K,) float64
     returns: (K, P) float64, min(thickness, the rest pose's own distance)
     """
-    d, _ = colliders.signed_distance(rest_points)
+    d = colliders.distance(rest_points)
     return np.minimum(np.asarray(thickness, np.float64)[:, None], d)
 
 
@@ -243,7 +243,7 @@ def keep_outside(
     shift = np.zeros((flat.shape[0], 3))  # how far the parent moved: the rest rides along
     for j in range(1, shape[-2]):
         cand = flat[:, j] + shift
-        d, _ = colliders.signed_distance(cand)
+        d = colliders.distance(cand)
         bad = d < cl[:, j] - 1e-9
         if np.any(bad):
             idx = np.flatnonzero(bad)
@@ -275,5 +275,5 @@ def keep_poses_outside(pts, bnd, head, colliders, clear):
 def inside_fraction(points: np.ndarray, colliders: Colliders, depth: float = 1e-3, skip: int = 2) -> float:
     """The fraction of centerline points (past the first ``skip``) more than ``depth``
     inside the colliders. points: (..., P, 3) float64, head space."""
-    d, _ = colliders.signed_distance(np.asarray(points, np.float64)[..., skip:, :])
+    d = colliders.distance(np.asarray(points, np.float64)[..., skip:, :])
     return float(np.mean(d < -depth)) if d.size else 0.0

@@ -30,7 +30,7 @@ from ..common.vectors import cross
 OCCLUSION_SAMPLES = 24
 OCCLUDED_DEPTH = 5e-4  # m: a sight line this far inside the head is blocked
 NEAR_POINT_GAP = 0.01  # m: the sight line's last centimetre is the lock's own neighbourhood
-GUESS_BRACKET = 1.0 / 128.0  # the first bracket of a too-long stroke's scale: its guess +- this fraction
+GUESS_BRACKET = 1.0 / 64.0  # a too-long stroke's first fan of scales: its guess +- this fraction
 
 
 def pixel_rays(uv: np.ndarray, cam: Camera) -> np.ndarray:
@@ -75,7 +75,7 @@ class HeadFrame:
         """(B, ..., 3) world points -> (B, ...) float64 signed distance (+inf without colliders)."""
         if self.colliders is None:
             return np.full(np.shape(x_world)[:-1], np.inf)
-        return self.colliders.signed_distance(self.to_head(x_world))[0]
+        return self.colliders.distance(self.to_head(x_world))
 
     def occluded(self, eye: np.ndarray, x_world: np.ndarray) -> np.ndarray:
         """(B, 3) world points -> (B,) bool: the head blocks the sight line from ``eye``."""
@@ -278,37 +278,62 @@ def _fit_once(points, target_uv, cam, frame, clear, bisections):
     short = ~reached
     if np.any(short):  # the stroke is longer than the lock can look: scale it about the root
         idx = np.flatnonzero(short)
-        sub = (points[idx], target_uv[idx], cam, frame.subset(idx), clear[idx])
-        lo, hi = np.full(len(idx), 1e-3), np.ones(len(idx))
-        keep = list(build_along_rays(*sub, lo)[:4])
-
-        def trial(a):
-            """Build at scale ``a`` and narrow each lock's bracket [lo, hi] by the outcome."""
-            res = build_along_rays(*sub, a)
-            ok = res[1] & (a > lo) & (a < hi)
-            for dst, src in zip(keep, res[:4]):
-                dst[ok] = src[ok]
-            lo[ok] = a[ok]
-            narrower = ~res[1] & (a > lo) & (a < hi)
-            hi[narrower] = a[narrower]
-            return res[1]
-
-        # The image length the lock covered at full scale, over the stroke's, is where the
-        # largest reachable scale usually lies: the bracket is first drawn tight about it
-        # (a few builds instead of a dozen), then bisected to the same width as a
-        # bisection of [0, 1] in ``bisections`` steps.
         total = polyline_lengths(target_uv[idx])[0].sum(1)
         guess = np.clip(covered[idx] / np.maximum(total, 1e-12), 2e-3, 1.0 - 1e-6)
-        ok = trial(guess)
-        trial(np.clip(np.where(ok, guess * (1.0 + GUESS_BRACKET), guess * (1.0 - GUESS_BRACKET)), lo, hi))
-        width = 0.5**bisections
-        for _ in range(bisections):
-            if np.all(hi - lo <= width):
-                break
-            trial(0.5 * (lo + hi))
+        keep, alpha[idx] = largest_reachable_scale(
+            points[idx], target_uv[idx], cam, frame.subset(idx), clear[idx], guess, 0.5**bisections
+        )
         best[idx], outside[idx], visible[idx] = keep[0], keep[2], keep[3]
-        alpha[idx] = lo
     return best, alpha, outside, visible
+
+
+def largest_reachable_scale(points, target_uv, cam, frame, clear, guess, width, *, per_round=16, rounds=6):
+    """The largest image scale at which each lock's construction reaches its whole stroke.
+
+    points: (B, P, 3), target_uv: (B, P, 2), clear: (B, P) float64 as ``build_along_rays``;
+    guess: (B,) float64, where the scale likely lies (the length the lock covered at
+    full scale over the stroke's); width: the bracket's width to stop at
+    returns: the construction at that scale (``build_along_rays``'s first four results)
+    and the scale (B,) float64, at least 1e-3
+
+    A bisection of the scale builds the lock a dozen times, one after the other, and a
+    build costs numpy's call overhead more than its arithmetic; here every round builds
+    many scales of every lock in one call: the first round 1e-3 (kept if nothing else
+    is reached), a tight fan about the guess and an even spread over (0, 1); each later
+    round an even spread inside the bracket (the largest scale reached, the smallest
+    failed) it left, until the bracket is ``width`` wide: two or three calls where the
+    bisection made a dozen.
+    """
+    B = len(points)
+    lo, hi = np.full(B, 1e-3), np.ones(B)
+    keep = None
+    fan = 1.0 + GUESS_BRACKET * np.linspace(-1.0, 1.0, per_round)
+    spread = np.arange(1, per_round + 1) / (per_round + 1)
+    scales = np.concatenate([np.full((B, 1), 1e-3), guess[:, None] * fan, np.broadcast_to(spread, (B, per_round))], 1)
+    scales = np.clip(scales, 1e-3, 1.0)
+    for _ in range(rounds):
+        K = scales.shape[1]
+        lock = np.repeat(np.arange(B), K)
+        res = build_along_rays(points[lock], target_uv[lock], cam, frame.subset(lock), clear[lock], scales.ravel())
+        ok = res[1].reshape(B, K)
+        if keep is None:  # the first round's first scale is 1e-3: the fallback, as reached or not
+            keep = [np.asarray(r).reshape((B, K) + np.shape(r)[1:])[:, 0].copy() for r in res[:4]]
+            ok[:, 0] = True
+        # the smallest failed scale above lo narrows hi; the largest reached scale below it raises lo
+        failed = np.where(~ok & (scales > lo[:, None]), scales, np.inf).min(1)
+        hi = np.minimum(hi, failed)
+        reached = np.where(ok & (scales < hi[:, None]) & (scales >= lo[:, None]), scales, -np.inf)
+        best = reached.argmax(1)
+        rows = np.flatnonzero(reached[np.arange(B), best] > lo)
+        if len(rows):
+            pick = rows * K + best[rows]
+            for dst, src in zip(keep, res[:4]):
+                dst[rows] = np.asarray(src)[pick]
+            lo[rows] = scales[rows, best[rows]]
+        if np.all(hi - lo <= width):
+            break
+        scales = lo[:, None] + (hi - lo)[:, None] * spread
+    return keep, lo
 
 
 def fit_to_stroke(

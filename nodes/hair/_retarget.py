@@ -181,7 +181,7 @@ def retarget(
         pushed, _ = keep_outside(c[None], head_solid, clear)
         pushed = pushed[0]
         shift = pushed - c
-        depth, _ = head_solid.signed_distance(pushed[2:])
+        depth = head_solid.distance(pushed[2:])
         worst = float(-depth.min()) if len(depth) else 0.0
         if worst > INSIDE_LIMIT:
             problems.append((s.id, worst))

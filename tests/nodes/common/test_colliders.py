@@ -61,6 +61,18 @@ def test_user_colliders_sphere_and_capsule():
     assert names == ("ball", "capsule_1")
 
 
+def test_the_distance_alone_is_signed_distances_own(head_colliders):
+    # the fits' fast path (no normal, one flat gather) must be the same numbers, bit for
+    # bit: inside and outside the head, off the grid's box, with user colliders
+    caps, names = parse_user_colliders([{"kind": "sphere", "center": [0.0, -0.2, 0.0], "radius": 0.05}])
+    both = Colliders(head_colliders.sdf, head_colliders.sdf_origin, head_colliders.sdf_cell, caps, names)
+    rng = np.random.default_rng(4)
+    p = np.concatenate([rng.normal(size=(3000, 3)) * 0.08, rng.normal(size=(200, 3)) * 2.0])
+    for c in (head_colliders, both):
+        assert np.array_equal(c.distance(p.reshape(-1, 5, 3)), c.signed_distance(p.reshape(-1, 5, 3))[0])
+    assert (both.distance(p) < 0).any() and (both.distance(p) > 0.5).any()
+
+
 @pytest.mark.parametrize(
     "bad, field",
     [
