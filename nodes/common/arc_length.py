@@ -34,14 +34,20 @@ def resample_equal_arc(uv: np.ndarray) -> np.ndarray:
     stroke are compared at the same arc-length positions even where perspective makes the
     projected links unequal."""
     P = uv.shape[-2]
-    seg = np.sqrt(((uv[..., 1:, :] - uv[..., :-1, :]) ** 2).sum(-1))  # (..., P-1)
-    cum = np.concatenate([np.zeros(seg.shape[:-1] + (1,), seg.dtype), np.cumsum(seg, -1)], -1)  # (..., P)
-    t = cum[..., -1:] * (np.arange(P, dtype=seg.dtype) / (P - 1))  # (..., P) targets
-    i = (cum[..., None, :] <= t[..., :, None]).sum(-1) - 1  # segment containing each target
+    lead = uv.shape[:-2]
+    flat = uv.reshape(-1, P, 2)  # (N, P, 2): the gathers below index it flat
+    d = flat[:, 1:, :] - flat[:, :-1, :]
+    seg = np.sqrt((d * d).sum(-1))  # (N, P-1)
+    cum = np.concatenate([np.zeros((len(flat), 1), seg.dtype), np.cumsum(seg, -1)], -1)  # (N, P)
+    t = cum[:, -1:] * (np.arange(P, dtype=seg.dtype) / (P - 1))  # (N, P) targets
+    i = (cum[:, None, :] <= t[:, :, None]).sum(-1) - 1  # segment containing each target
     i = np.clip(i, 0, P - 2)
-    c0 = np.take_along_axis(cum, i, -1)
-    sl = np.take_along_axis(seg, i, -1)
+    row = np.arange(len(flat))[:, None]
+    at = row * P + i  # flat index of each target's segment start in (N, P)
+    c0 = cum.reshape(-1)[at]
+    sl = seg.reshape(-1)[row * (P - 1) + i]
     w = np.where(sl > 0, (t - c0) / np.where(sl > 0, sl, 1), 0.0)[..., None]
-    a = np.take_along_axis(uv, i[..., None], -2)
-    b = np.take_along_axis(uv, (i + 1)[..., None], -2)
-    return (1 - w) * a + w * b
+    pts = flat.reshape(-1, 2)
+    a = pts[at]
+    b = pts[at + 1]
+    return ((1 - w) * a + w * b).reshape(lead + (P, 2))
