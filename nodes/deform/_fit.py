@@ -132,14 +132,16 @@ def along_polyline(poly: np.ndarray, s: np.ndarray, lengths=None) -> np.ndarray:
     polylines' ``polyline_lengths`` when known (a construction asks thousands of times)
     """
     seg, cum = polyline_lengths(poly) if lengths is None else lengths
+    B, P = cum.shape
     s = np.clip(s, 0.0, cum[:, -1:])
-    i = np.clip((cum[:, None, :] <= s[:, :, None]).sum(-1) - 1, 0, poly.shape[1] - 2)  # (B, Q)
-    c0 = np.take_along_axis(cum, i, 1)
-    sl = np.take_along_axis(seg, i, 1)
+    i = np.clip((cum[:, None, :] <= s[:, :, None]).sum(-1) - 1, 0, P - 2)  # (B, Q)
+    row = np.arange(B)[:, None]
+    at = row * P + i  # flat gathers: a construction asks thousands of times
+    c0 = cum.reshape(-1)[at]
+    sl = seg.reshape(-1)[row * (P - 1) + i]
     w = np.where(sl > 0, (s - c0) / np.where(sl > 0, sl, 1.0), 0.0)[..., None]
-    a = np.take_along_axis(poly, i[..., None], 1)
-    b = np.take_along_axis(poly, (i + 1)[..., None], 1)
-    return (1.0 - w) * a + w * b
+    pts = poly.reshape(-1, 2)
+    return (1.0 - w) * pts[at] + w * pts[at + 1]
 
 
 def plan_advances(own, length, depth, focal, total, reach_margin=0.95):
