@@ -195,26 +195,36 @@ def push_onto_sphere(
     along the surface (a segment aimed straight into the head would otherwise be pushed
     back along itself, then put back on its sphere where it was), then back onto its
     sphere; the rounds converge as long as the segment is longer than the clearance it
-    must gain.
+    must gain. A point is done, and left as it is, from the first round it needs no
+    more than 0.1 um: each point's rounds are its own, so it moves the same bits
+    whatever other points are pushed with it (a shot in two halves, key frames fitted
+    together).
     """
     p = np.array(p, dtype=np.float64)
+    parent = np.asarray(parent, np.float64)
+    length = np.broadcast_to(np.asarray(length, np.float64), p.shape[:1])
+    clear = np.broadcast_to(np.asarray(clear, np.float64), p.shape[:1])
+    act = np.arange(len(p))  # the points still being pushed
     for _ in range(iterations):
-        dd, nn = colliders.signed_distance(p)
-        need = np.maximum(clear - dd, 0.0)
-        if not np.any(need > 1e-7):
+        dd, nn = colliders.signed_distance(p[act])
+        need = np.maximum(clear[act] - dd, 0.0)
+        go = need > 1e-7
+        if not go.any():
             break
-        v = p - parent
+        act, need, nn = act[go], need[go], nn[go]
+        q, base, ln = p[act], parent[act], length[act]
+        v = q - base
         tang = v - (v * nn).sum(-1, keepdims=True) * nn
         tn = np.linalg.norm(tang, axis=-1, keepdims=True)
         side = np.cross(nn, np.where(np.abs(nn[:, :1]) < 0.9, [[1.0, 0.0, 0.0]], [[0.0, 0.0, 1.0]]))
         tang = np.where(
-            tn > 0.05 * length[:, None],
+            tn > 0.05 * ln[:, None],
             tang / np.maximum(tn, 1e-300),
             side / np.linalg.norm(side, axis=-1, keepdims=True),
         )
-        p = p + need[:, None] * (nn + tang)
-        v = p - parent
-        p = parent + v * (length / np.maximum(np.linalg.norm(v, axis=-1), 1e-300))[:, None]
+        q = q + need[:, None] * (nn + tang)
+        v = q - base
+        p[act] = base + v * (ln / np.maximum(np.linalg.norm(v, axis=-1), 1e-300))[:, None]
     return p
 
 

@@ -313,28 +313,34 @@ def largest_reachable_scale(points, target_uv, cam, frame, clear, guess, width, 
     spread = np.arange(1, per_round + 1) / (per_round + 1)
     scales = np.concatenate([np.full((B, 1), 1e-3), guess[:, None] * fan, np.broadcast_to(spread, (B, per_round))], 1)
     scales = np.clip(scales, 1e-3, 1.0)
+    active = np.arange(B)  # the locks whose bracket is still wider than ``width``
     for _ in range(rounds):
-        K = scales.shape[1]
-        lock = np.repeat(np.arange(B), K)
+        # Only the open brackets are built again: each lock's rounds are its own, so its
+        # scale is the same bits whatever other locks it is fitted with.
+        A, K = len(active), scales.shape[1]
+        lock = np.repeat(active, K)
         res = build_along_rays(points[lock], target_uv[lock], cam, frame.subset(lock), clear[lock], scales.ravel())
-        ok = res[1].reshape(B, K)
+        ok = res[1].reshape(A, K)
         if keep is None:  # the first round's first scale is 1e-3: the fallback, as reached or not
-            keep = [np.asarray(r).reshape((B, K) + np.shape(r)[1:])[:, 0].copy() for r in res[:4]]
+            keep = [np.asarray(r).reshape((A, K) + np.shape(r)[1:])[:, 0].copy() for r in res[:4]]
             ok[:, 0] = True
+        lo_a, hi_a = lo[active], hi[active]
         # the smallest failed scale above lo narrows hi; the largest reached scale below it raises lo
-        failed = np.where(~ok & (scales > lo[:, None]), scales, np.inf).min(1)
-        hi = np.minimum(hi, failed)
-        reached = np.where(ok & (scales < hi[:, None]) & (scales >= lo[:, None]), scales, -np.inf)
+        hi_a = np.minimum(hi_a, np.where(~ok & (scales > lo_a[:, None]), scales, np.inf).min(1))
+        reached = np.where(ok & (scales < hi_a[:, None]) & (scales >= lo_a[:, None]), scales, -np.inf)
         best = reached.argmax(1)
-        rows = np.flatnonzero(reached[np.arange(B), best] > lo)
+        rows = np.flatnonzero(reached[np.arange(A), best] > lo_a)
         if len(rows):
             pick = rows * K + best[rows]
             for dst, src in zip(keep, res[:4]):
-                dst[rows] = np.asarray(src)[pick]
-            lo[rows] = scales[rows, best[rows]]
-        if np.all(hi - lo <= width):
+                dst[active[rows]] = np.asarray(src)[pick]
+            lo_a[rows] = scales[rows, best[rows]]
+        lo[active], hi[active] = lo_a, hi_a
+        open_ = hi_a - lo_a > width
+        if not open_.any():
             break
-        scales = lo[:, None] + (hi - lo)[:, None] * spread
+        active = active[open_]
+        scales = lo[active, None] + (hi[active] - lo[active])[:, None] * spread
     return keep, lo
 
 

@@ -66,6 +66,46 @@ def deform_key(db: MotionDB, sketch, seq, frm, sketched, r: float, smoothing: fl
         offsets (K, L) float64, and the locks whose stroke could not be followed as
         drawn (a list of (lock index, why) for the warnings)
     """
+    return deform_keys(db, [(sketch, seq, frm, sketched, lead)], r, smoothing)[0]
+
+
+def deform_keys(db: MotionDB, keys: list, r: float, smoothing: float) -> list:
+    """Several key frames' deformed units (``deform_key`` of each), their strokes fitted
+    together wherever key frames share a camera.
+
+    keys: (sketch, seq, frm, sketched, lead) per key frame, as ``deform_key`` takes them
+    returns: ``deform_key``'s result per key frame, in order
+
+    The fit (``fit_to_stroke``) is vectorised over locks and each lock's fit is its own
+    (the same bits alone or with others; tests/nodes/deform/test_rbf.py), and it costs
+    numpy's call overhead more than arithmetic: the locks of every key frame seen
+    through one camera (a shot with one key camera: all of them) are fitted in one call.
+    """
+    preps = [_prepare_key(db, *key, r, smoothing) for key in keys]
+    groups: dict[str, list[int]] = {}
+    for m, prep in enumerate(preps):
+        if prep["fit"] is not None:
+            groups.setdefault(digest(prep["camera"]), []).append(m)
+    fitted: dict[int, tuple] = {}
+    for members in groups.values():
+        parts = [preps[m]["fit"] for m in members]
+        joined = [np.concatenate([part[i] for part in parts]) for i in range(4)]  # points, target, pose, clear
+        frame = HeadFrame(joined[2], db.colliders)
+        new_key, alpha, outside, visible = fit_to_stroke(
+            joined[0], joined[1], preps[members[0]]["camera"], frame, joined[3]
+        )
+        start = 0
+        for m, part in zip(members, parts):
+            stop = start + len(part[0])
+            fitted[m] = (new_key[start:stop], alpha[start:stop], outside[start:stop], visible[start:stop])
+            start = stop
+    return [_finish_key(db, prep, fitted.get(m)) for m, prep in enumerate(preps)]
+
+
+def _prepare_key(db: MotionDB, sketch, seq, frm, sketched, lead: int, r: float, smoothing: float) -> dict:
+    """A key frame up to its fit: the re-attached unit, Eq. 3's corrected angles and the
+    target polylines; ``fit``: (key poses (B, P, 3), targets (B, P, 2), head poses
+    (B, 4, 4), clearances (B, P)) of its B sketched locks, or None when none is sketched."""
     S, F, K, P, _ = db.points.shape
     L = P - 1
     cam = sketch.camera
@@ -74,11 +114,10 @@ def deform_key(db: MotionDB, sketch, seq, frm, sketched, r: float, smoothing: fl
     bnd = np.asarray(db.boundary[seq, :, lk], np.float64)  # (K, F, P, 2, 3)
     shot_head = np.asarray(db.head_pose[seq[lead]], np.float64)  # (F, 4, 4)
     pts, bnd = reattach(pts, bnd, np.asarray(db.head_pose[seq], np.float64), shot_head)
-    colliders = db.colliders
     clear = pose_clearance(db.clearance) if db.clearance is not None else np.zeros((K, P))
-    offsets = np.zeros((K, L))
-    trouble = []
-    ks = np.flatnonzero(sketched)
+    prep = {"camera": cam, "pts": pts, "bnd": bnd, "shot_head": shot_head, "clear": clear}
+    prep.update(offsets=np.zeros((K, L)), ks=np.flatnonzero(sketched), fit=None)
+    ks = prep["ks"]
     if len(ks):
         row = {int(k): j for j, k in enumerate(sketch.lock_index.tolist())}
         stroke = np.stack([sketch.points[row[int(k)]] for k in ks])  # (B, P, 2) equal arc length
@@ -87,14 +126,26 @@ def deform_key(db: MotionDB, sketch, seq, frm, sketched, r: float, smoothing: fl
         a_eq = eq1_angles(key_pts, cam)
         delta = wrap_angle(segment_angles(stroke) - a_eq)
         corr = rbf_correction(delta, r, smoothing)  # (B, L): Eq. 3 at the segments
-        offsets[ks] = corr
+        prep["offsets"][ks] = corr
         theta = a_eq + corr
         spacing = np.linalg.norm(np.diff(stroke, axis=1), axis=-1)  # (B, L) px
         root_uv, _ = cam.project(key_pts[:, 0])
         seg = spacing[..., None] * np.stack([np.cos(theta), np.sin(theta)], axis=-1)
         target = np.concatenate([root_uv[:, None], root_uv[:, None] + np.cumsum(seg, axis=1)], axis=1)
-        frame = HeadFrame(shot_head[fkey], colliders)
-        new_key, alpha, outside, visible = fit_to_stroke(key_pts, target, cam, frame, clear[ks])
+        prep.update(fkey=fkey, key_pts=key_pts, spacing=spacing)
+        prep["fit"] = (key_pts, target, shot_head[fkey], clear[ks])
+    return prep
+
+
+def _finish_key(db: MotionDB, prep: dict, fitted) -> tuple:
+    """``deform_key``'s result from a prepared key frame and its locks' fit
+    (``fit_to_stroke``'s four results, or None when no lock is sketched)."""
+    pts, bnd, ks = prep["pts"], prep["bnd"], prep["ks"]
+    K, F = pts.shape[:2]
+    trouble = []
+    if fitted is not None:
+        new_key, alpha, outside, visible = fitted
+        fkey, key_pts, spacing = prep["fkey"], prep["key_pts"], prep["spacing"]
         rot = segment_rotations(key_pts, new_key)  # (B, L, 3)
         p2, b2 = apply_segment_rotations(pts[ks], bnd[ks], rot[:, None])
         p2[np.arange(len(ks)), fkey] = new_key  # exactly the constructed pose at the key
@@ -114,9 +165,10 @@ def deform_key(db: MotionDB, sketch, seq, frm, sketched, r: float, smoothing: fl
                         f"is followed at {alpha[b] * 100:.0f}% of its length",
                     )
                 )
-    if colliders is not None:
-        pts, bnd = keep_poses_outside(pts, bnd, np.broadcast_to(shot_head, (K, F, 4, 4)), colliders, clear[:, None])
-    return pts.transpose(1, 0, 2, 3), bnd.transpose(1, 0, 2, 3, 4), offsets, trouble
+    if db.colliders is not None:
+        head = np.broadcast_to(prep["shot_head"], (K, F, 4, 4))
+        pts, bnd = keep_poses_outside(pts, bnd, head, db.colliders, prep["clear"][:, None])
+    return pts.transpose(1, 0, 2, 3), bnd.transpose(1, 0, 2, 3, 4), prep["offsets"], trouble
 
 
 def recentre_boundary(points: np.ndarray, boundary: np.ndarray, key: np.ndarray) -> np.ndarray:
@@ -187,16 +239,24 @@ class DeformRBF:
         # Each key frame is a piece of its own, kept by the digest of what it is made of:
         # an edit of one sketch fits that key frame again, and the others are reused.
         shared = digest(db.colliders, db.clearance, float(r), float(smoothing), prefix=b"deform-shared|")
+        keys, digests, pieces = [], [], {}
         for m, sk in enumerate(sketches.sketches):
-            ctx.progress(m / M, f"key frame {sk.frame}")
             lead = int(sk.lock_index[0])
-            choice = (matches.sequence[m], matches.frame[m], matches.sketched[m])
-            d = key_digest(shared, db, sk, *choice, lead)
-            piece = ctx.lookup_piece(d)
-            if piece is None:
-                points, boundary, offsets, trouble = deform_key(db, sk, *choice, r, smoothing, lead)
-                piece = {"points": points, "boundary": boundary, "offsets": offsets, "trouble": trouble}
-                ctx.store_piece(d, piece)
+            keys.append((sk, matches.sequence[m], matches.frame[m], matches.sketched[m], lead))
+            digests.append(key_digest(shared, db, *keys[-1]))
+            piece = ctx.lookup_piece(digests[-1])
+            if piece is not None:
+                pieces[m] = piece
+        todo = [m for m in range(M) if m not in pieces]
+        if todo:
+            ctx.progress(len(pieces) / M, f"fitting {len(todo)} key frame{'s' * (len(todo) > 1)}")
+            for m, (points, boundary, offsets, trouble) in zip(
+                todo, deform_keys(db, [keys[m] for m in todo], r, smoothing)
+            ):
+                pieces[m] = {"points": points, "boundary": boundary, "offsets": offsets, "trouble": trouble}
+                ctx.store_piece(digests[m], pieces[m])
+        for m, sk in enumerate(sketches.sketches):
+            piece, lead = pieces[m], keys[m][4]
             pts[m], bnd[m], offs[m] = piece["points"], piece["boundary"], piece["offsets"]
             trouble = piece["trouble"]
             head[m] = db.head_pose[matches.sequence[m, lead]]

@@ -116,3 +116,19 @@ def test_clearance_is_the_thickness_or_the_styles_own_gap(head_colliders):
     assert np.allclose(c[1], np.minimum(0.004, d))  # close to it: no more than the style keeps
     pc = pose_clearance(np.full((2, 4), 0.004))
     assert np.all(pc[:, [0, 2, 3]] == 0.001) and np.all(pc[:, 1] < 0)  # the first link may dip into the scalp
+
+
+def test_a_pushed_point_moves_the_same_bits_alone_or_with_others(head_colliders):
+    from hairgraph_nodes.common.colliders import push_onto_sphere
+
+    rng = np.random.default_rng(8)
+    parent = rng.normal(size=(40, 3))
+    parent = 0.11 * parent / np.linalg.norm(parent, axis=1, keepdims=True)  # around the head
+    p = parent * rng.uniform(0.6, 0.98, (40, 1))  # into it, by different depths
+    length = np.linalg.norm(p - parent, axis=1)
+    clear = np.full(40, 0.002)
+    together = push_onto_sphere(p, parent, length, head_colliders, clear)
+    for i in range(40):
+        alone = push_onto_sphere(p[i : i + 1], parent[i : i + 1], length[i : i + 1], head_colliders, clear[i : i + 1])
+        assert np.array_equal(alone[0], together[i]), i
+    assert np.allclose(np.linalg.norm(together - parent, axis=1), length)

@@ -167,3 +167,28 @@ def test_per_lock_units_are_reattached_to_the_shots_head():
     # the shot's head is unit 2's (the lead's, at rest): locks 2 and 3 keep their roots on it
     assert np.allclose(units.points[0, :, 2:, 0], db.points[2, :, 2:, 0], atol=1e-6)
     assert np.allclose(units.head_pose[0], np.eye(4), atol=1e-6)
+
+
+def test_key_frames_fitted_together_are_the_same_bits_as_each_alone():
+    # deform.rbf fits the locks of every key frame seen through one camera in one call: a
+    # key frame's unit must not depend on which others it was fitted with (its piece is
+    # reused whatever the next edit changes)
+    from hairgraph_nodes.deform.rbf import deform_key, deform_keys
+
+    db = with_head(synthetic_db(S, F, K, L, seed=3))
+    across = stroke_from(db, CAM, [1, 2], [-1.2, 1.2])  # pushed out of the head on the way
+    long = stroke_from(db, CAM, [1], [0.3])
+    long = dataclasses.replace(long, points=long.points[:, :1] + 3.0 * (long.points - long.points[:, :1]))
+    seq, frm = np.full(K, 2), np.full(K, 1)
+    keys = [
+        (across, seq, frm, np.isin(np.arange(K), [1, 2]), 1),
+        (long, seq, frm, np.isin(np.arange(K), [1]), 1),
+        (across, np.full(K, 3), frm, np.isin(np.arange(K), [1, 2]), 1),
+    ]
+    together = deform_keys(db, keys, 0.15, 1e-6)
+    for key, joint in zip(keys, together):
+        alone = deform_key(db, *key[:4], 0.15, 1e-6, key[4])
+        for a, b in zip(alone[:3], joint[:3]):
+            assert np.array_equal(a, b)
+        assert alone[3] == joint[3]
+    assert any("longer than the lock" in why for _, why in together[1][3])  # the scale search ran
