@@ -1,9 +1,12 @@
 """Projecting the whole motion database into key cameras, vectorised over units, frames
-and locks (chunked over units to bound temporaries), and quantising the projected
+and locks (chunked over units to bound temporaries, two chunks at a time on two threads),
+and quantising the projected
 segment angles into the uint16 codes the matcher screens with. Pure numpy.
 """
 
 from __future__ import annotations
+
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
@@ -30,13 +33,15 @@ def project_database(points: np.ndarray, cam: Camera, progress=None) -> tuple[np
     cx, cy = np.float32(0.5 * cam.width), np.float32(0.5 * cam.height)
     uv = np.empty((S, F, K, P, 2), np.float32)
     codes = np.empty((K, L, S * F), np.uint16)
-    step = max(1, CHUNK_POINTS // max(1, F * K * P))
-    behind = 0
-    for s0 in range(0, S, step):
+    # at least two chunks, projected on two threads (numpy lets go of the GIL in its
+    # loops over these arrays); each chunk writes its own rows
+    step = max(1, min(CHUNK_POINTS // max(1, F * K * P), -(-S // 2)))
+
+    def chunk(s0: int) -> int:
         s1 = min(S, s0 + step)
         c = (points[s0:s1].astype(np.float32, copy=False) - pos) @ b.T  # (s, F, K, P, 3)
         z = c[..., 2]
-        behind += int(np.count_nonzero(z <= 0))
+        behind = int(np.count_nonzero(z <= 0))
         z = np.where(np.abs(z) < 1e-12, np.float32(1e-12), z)
         blk = uv[s0:s1]
         np.multiply(c[..., 0] / z, f, out=blk[..., 0])
@@ -46,6 +51,13 @@ def project_database(points: np.ndarray, cam: Camera, progress=None) -> tuple[np
         d = np.diff(resample_equal_arc(blk), axis=3)  # (s, F, K, L, 2)
         ang = np.arctan2(d[..., 1], d[..., 0])
         codes[:, :, s0 * F : s1 * F] = angle_codes(ang).reshape(-1, K, L).transpose(1, 2, 0)
-        if progress is not None:
-            progress(s1 / S)
+        return behind
+
+    starts = list(range(0, S, step))
+    behind = 0
+    with ThreadPoolExecutor(max_workers=min(2, len(starts))) as pool:
+        for done, n in enumerate(pool.map(chunk, starts), 1):
+            behind += n
+            if progress is not None:
+                progress(min(S, starts[done - 1] + step) / S)
     return uv, codes, behind
