@@ -1,7 +1,7 @@
 """Projecting the whole motion database into key cameras, vectorised over units, frames
-and locks (chunked over units to bound temporaries, two chunks at a time on two threads),
-and quantising the projected
-segment angles into the uint16 codes the matcher screens with. Pure numpy.
+and locks (chunked over units to bound temporaries, two chunks at a time on two
+threads), and quantising the projected segment angles into the uint16 codes the
+matcher screens with. Pure numpy.
 """
 
 from __future__ import annotations
