@@ -436,17 +436,26 @@ class View3D(QWidget):
         hint = QLabel("drag: orbit · wheel: zoom")
         hint.setObjectName("dim")
         lay.addWidget(hint)
+        self._shown = None  # (head, model) drawn now, or None
 
     def set_data(self, outputs, order, selected):
         head = find_head(outputs, order, selected)
-        m = find_motion(outputs, order, selected)
         _, model = pick(outputs, order, selected, lambda v: isinstance(v, HairModel))
         if model is not None:
+            # The same head and model as drawn: nothing to draw again. An edit downstream
+            # of the model (a stroke, c) would otherwise repaint thousands of polygons on
+            # the GUI thread before the frame viewer shows its frame.
+            if self._shown is not None and self._shown[0] is head and self._shown[1] is model:
+                return
+            self._shown = (head, model)
             try:
                 bnd = model_boundary(model)[None]
             except Exception:
                 bnd = None
             m = Motion("HairModel", model.rest_points[None], bnd, model.lock_ids, model.groups)
+        else:
+            self._shown = None
+            m = find_motion(outputs, order, selected)
         self.scene.note = "" if (head is not None or m is not None) else "No head or hair model evaluated yet."
         self.scene.set_content(head, m.locks(0) if m is not None else [])
 
