@@ -46,6 +46,18 @@ class Colliders:
     def n_capsules(self) -> int:
         return int(self.capsules.shape[0])
 
+    def _grid_cell(self, points: np.ndarray):
+        """Where (..., 3) head-space points fall in the grid: its shape (3,) int, the
+        distance to its box (...,) float64 (0 inside), the cell's first node (..., 3)
+        int64 and the position in the cell (..., 3) float64 in [0, 1]."""
+        p = np.asarray(points, dtype=np.float64)
+        n = np.array(self.sdf.shape)
+        g = (p - self.sdf_origin) / self.sdf_cell
+        gc = np.clip(g, 0.0, n - 1.0)
+        outside = np.linalg.norm(g - gc, axis=-1) * self.sdf_cell
+        i0 = np.minimum(np.floor(gc).astype(np.int64), n - 2)
+        return n, outside, i0, gc - i0
+
     def sdf_distance(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The head grid's distance and its unit gradient (outward normal).
 
@@ -53,13 +65,7 @@ class Colliders:
         normal (..., 3) float64 (the normalised trilinear gradient). The OpenCL contact
         kernel evaluates exactly this formula.
         """
-        p = np.asarray(points, dtype=np.float64)
-        n = np.array(self.sdf.shape)
-        g = (p - self.sdf_origin) / self.sdf_cell
-        gc = np.clip(g, 0.0, n - 1.0)
-        outside = np.linalg.norm(g - gc, axis=-1) * self.sdf_cell
-        i0 = np.minimum(np.floor(gc).astype(np.int64), n - 2)
-        t = gc - i0
+        n, outside, i0, t = self._grid_cell(points)
         c = {}  # the eight corners, gathered from the float32 grid, then in float64
         for dx in (0, 1):
             for dy in (0, 1):
@@ -89,13 +95,7 @@ class Colliders:
         (...,) float64 metres, the same arithmetic, so the same bits. The fits ask for
         the distance of thousands of trial poses and never for the normal; the eight
         corners are gathered through one flat index."""
-        p = np.asarray(points, dtype=np.float64)
-        n = np.array(self.sdf.shape)
-        g = (p - self.sdf_origin) / self.sdf_cell
-        gc = np.clip(g, 0.0, n - 1.0)
-        outside = np.linalg.norm(g - gc, axis=-1) * self.sdf_cell
-        i0 = np.minimum(np.floor(gc).astype(np.int64), n - 2)
-        t = gc - i0
+        n, outside, i0, t = self._grid_cell(points)
         flat = self.sdf.reshape(-1)
         sy, sx = n[2], n[1] * n[2]
         base = i0[..., 0] * sx + i0[..., 1] * sy + i0[..., 2]
