@@ -254,15 +254,12 @@ class LiveEvaluation(QObject):
 
     def _on_job_partial(self, gen, ticket):
         result = self.worker.take(ticket)
-        try:
-            if gen != self.gen or result is None:
-                return
-            self._merge_outputs(result)
-            self.outputs_changed.emit()  # before frames_shown: the frame is on screen when it fires
-            self.status.emit(f"frame {', '.join(map(str, result.frames or ()))} shown; rendering the rest…")
-            self.frames_shown.emit(result.frames)
-        finally:
-            self.worker.frames_shown()  # the rest of the shot may start
+        if gen != self.gen or result is None:
+            return
+        self._merge_outputs(result)
+        self.outputs_changed.emit()  # before frames_shown: the frame is on screen when it fires
+        self.status.emit(f"frame {', '.join(map(str, result.frames or ()))} shown; rendering the rest…")
+        self.frames_shown.emit(result.frames)
 
     def _on_job_done(self, gen, ticket, status):
         result = self.worker.take(ticket)

@@ -31,7 +31,6 @@ from hairgraph.errors import Cancelled
 from hairgraph.evaluate import Evaluator
 
 PROGRESS_INTERVAL = 0.05  # seconds between progress signals of one node (the UI needs no more)
-SHOWN_WAIT_S = 1.0  # how long the rest of the shot waits for the viewer to draw the first frames
 
 
 def import_native_stacks() -> None:
@@ -76,7 +75,6 @@ class EvalThread(QThread):
         self._payloads: dict[int, object] = {}
         self._payloads_lock = threading.Lock()
         self._tickets = itertools.count()
-        self._shown = threading.Event()  # set when the GUI drew the frames evaluated first
 
     def _park(self, payload) -> int:
         """A ticket for ``payload``, which waits here until ``take``."""
@@ -100,13 +98,8 @@ class EvalThread(QThread):
         reported with ``job_partial``, before the whole shot."""
         self._jobs.put((graph, list(targets), generation, out_dir, first_frames))
 
-    def frames_shown(self) -> None:
-        """The GUI drew the frames of the last ``job_partial``: the rest may start."""
-        self._shown.set()
-
     def cancel(self) -> None:
         with self._lock:
-            self._shown.set()
             self._cancel.set()
             if self._evaluator is not None:
                 self._evaluator.cancel()
@@ -144,13 +137,7 @@ class EvalThread(QThread):
             try:
                 result, status = None, "cancelled"
                 if first_frames is not None:
-                    self._shown.clear()
                     self.job_partial.emit(gen, self._park(ev.evaluate(targets, frames=first_frames)))
-                    # The rest of the shot waits until the viewer has drawn those frames:
-                    # started at once, its threads would take the GIL from the GUI thread
-                    # for the few milliseconds of Python the drawing needs (3 to 6 times
-                    # as long on 2 cores). A GUI that does not answer is waited for only so long.
-                    self._shown.wait(SHOWN_WAIT_S)
                 if self._jobs.empty():  # else superseded: the newer job runs next
                     result = ev.evaluate(targets)
                     status = "ok"
