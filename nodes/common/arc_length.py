@@ -28,26 +28,40 @@ def resample_polyline(points: np.ndarray, n_segments: int) -> np.ndarray:
     return np.stack([np.interp(t, s, p[:, 0]), np.interp(t, s, p[:, 1])], axis=1)
 
 
+def polyline_lengths(poly: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(N, P, 2) float polylines -> segment lengths (N, P-1) and the arc length at each
+    point (N, P), in the polylines' float type."""
+    d = poly[:, 1:, :] - poly[:, :-1, :]
+    seg = np.sqrt((d * d).sum(-1))
+    return seg, np.concatenate([np.zeros((len(poly), 1), seg.dtype), np.cumsum(seg, -1)], -1)
+
+
+def points_at_arc_length(poly: np.ndarray, s: np.ndarray, lengths=None) -> np.ndarray:
+    """Points at arc lengths ``s`` along polylines, linearly between their points.
+
+    poly: (N, P, 2) float, s: (N, Q) float in [0, each polyline's length] -> (N, Q, 2);
+    lengths: ``polyline_lengths(poly)`` when known (the fits ask thousands of times).
+    Gathers go through flat indices, which cost numpy far less than take_along_axis.
+    """
+    seg, cum = polyline_lengths(poly) if lengths is None else lengths
+    N, P = cum.shape
+    i = np.clip((cum[:, None, :] <= s[:, :, None]).sum(-1) - 1, 0, P - 2)  # segment containing each s
+    row = np.arange(N)[:, None]
+    at = row * P + i  # flat index of each segment's first point in (N, P)
+    c0 = cum.reshape(-1)[at]
+    sl = seg.reshape(-1)[row * (P - 1) + i]
+    w = np.where(sl > 0, (s - c0) / np.where(sl > 0, sl, 1), 0.0)[..., None]
+    pts = poly.reshape(-1, 2)
+    return (1 - w) * pts[at] + w * pts[at + 1]
+
+
 def resample_equal_arc(uv: np.ndarray) -> np.ndarray:
     """(..., P, 2) float polylines -> (..., P, 2) the same polylines resampled at P points of
     equal image arc length (as sketch.load resamples strokes), so a projected lock and a
     stroke are compared at the same arc-length positions even where perspective makes the
     projected links unequal."""
     P = uv.shape[-2]
-    lead = uv.shape[:-2]
-    flat = uv.reshape(-1, P, 2)  # (N, P, 2): the gathers below index it flat
-    d = flat[:, 1:, :] - flat[:, :-1, :]
-    seg = np.sqrt((d * d).sum(-1))  # (N, P-1)
-    cum = np.concatenate([np.zeros((len(flat), 1), seg.dtype), np.cumsum(seg, -1)], -1)  # (N, P)
+    flat = uv.reshape(-1, P, 2)
+    seg, cum = polyline_lengths(flat)
     t = cum[:, -1:] * (np.arange(P, dtype=seg.dtype) / (P - 1))  # (N, P) targets
-    i = (cum[:, None, :] <= t[:, :, None]).sum(-1) - 1  # segment containing each target
-    i = np.clip(i, 0, P - 2)
-    row = np.arange(len(flat))[:, None]
-    at = row * P + i  # flat index of each target's segment start in (N, P)
-    c0 = cum.reshape(-1)[at]
-    sl = seg.reshape(-1)[row * (P - 1) + i]
-    w = np.where(sl > 0, (t - c0) / np.where(sl > 0, sl, 1), 0.0)[..., None]
-    pts = flat.reshape(-1, 2)
-    a = pts[at]
-    b = pts[at + 1]
-    return ((1 - w) * a + w * b).reshape(lead + (P, 2))
+    return points_at_arc_length(flat, t, (seg, cum)).reshape(uv.shape)

@@ -23,7 +23,7 @@ import numpy as np
 from hairgraph.types import Camera, Colliders
 from hairgraph.types.sketch import segment_angles, wrap_angle
 
-from ..common.arc_length import resample_equal_arc
+from ..common.arc_length import points_at_arc_length, polyline_lengths, resample_equal_arc
 from ..common.colliders import push_onto_sphere
 from ..common.vectors import cross
 
@@ -119,29 +119,14 @@ def push_out(p: np.ndarray, parent: np.ndarray, length: np.ndarray, frame: HeadF
     return frame.to_world(x)
 
 
-def polyline_lengths(poly: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """poly: (B, P, 2) float64 -> segment lengths (B, P-1) and arc length at each point (B, P)."""
-    seg = np.linalg.norm(np.diff(poly, axis=1), axis=-1)
-    return seg, np.concatenate([np.zeros((len(poly), 1)), np.cumsum(seg, axis=1)], axis=1)
-
-
 def along_polyline(poly: np.ndarray, s: np.ndarray, lengths=None) -> np.ndarray:
     """Points at arc lengths s along polylines (clamped to their ends).
 
     poly: (B, P, 2) float64, s: (B, Q) float64 -> (B, Q, 2) float64; lengths: the
     polylines' ``polyline_lengths`` when known (a construction asks thousands of times)
     """
-    seg, cum = polyline_lengths(poly) if lengths is None else lengths
-    B, P = cum.shape
-    s = np.clip(s, 0.0, cum[:, -1:])
-    i = np.clip((cum[:, None, :] <= s[:, :, None]).sum(-1) - 1, 0, P - 2)  # (B, Q)
-    row = np.arange(B)[:, None]
-    at = row * P + i  # flat gathers: a construction asks thousands of times
-    c0 = cum.reshape(-1)[at]
-    sl = seg.reshape(-1)[row * (P - 1) + i]
-    w = np.where(sl > 0, (s - c0) / np.where(sl > 0, sl, 1.0), 0.0)[..., None]
-    pts = poly.reshape(-1, 2)
-    return (1.0 - w) * pts[at] + w * pts[at + 1]
+    lengths = polyline_lengths(poly) if lengths is None else lengths
+    return points_at_arc_length(poly, np.clip(s, 0.0, lengths[1][:, -1:]), lengths)
 
 
 def plan_advances(own, length, depth, focal, total, reach_margin=0.95):
