@@ -218,6 +218,34 @@ def context() -> _Context:
     return ctx
 
 
+def kept_renderer(shot: str | None, make):
+    """This thread's renderer for the shot ``shot`` (a digest of everything a ToonGL is
+    made from: size, style, palette, topology, the head), kept from the thread's last
+    chunk when that was the same shot, else ``make()`` (and the old one freed). An edit
+    redraws a drawing or two, and a fresh renderer's buffers and head layer cost more
+    than the drawing. ``shot`` None: a renderer of its own, not kept.
+    returns: (renderer, kept): a kept renderer is freed by ``drop_kept_renderer`` only.
+    """
+    context()  # GLUnavailable where no context can be made, kept renderer or not
+    kept = getattr(_local, "renderer", None)
+    if shot is not None and kept is not None and kept[0] == shot:
+        return kept[1], True
+    if shot is not None:
+        drop_kept_renderer()
+    renderer = make()
+    if shot is not None:
+        _local.renderer = (shot, renderer)
+    return renderer, shot is not None
+
+
+def drop_kept_renderer() -> None:
+    """Free this thread's kept renderer, if any (a failed drawing may have left it half way)."""
+    kept = getattr(_local, "renderer", None)
+    _local.renderer = None
+    if kept is not None:
+        kept[1].close()
+
+
 _pool: list = []  # render_threads' pool, made on first use
 _pool_lock = threading.Lock()
 

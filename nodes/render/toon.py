@@ -36,7 +36,7 @@ from ._toon import (
     shade,
     window,
 )
-from ._toon_gl import GLUnavailable, ToonGL, render_threads, unavailable
+from ._toon_gl import GLUnavailable, ToonGL, drop_kept_renderer, kept_renderer, render_threads, unavailable
 
 
 def _colour(doc: str, default: list) -> Param:
@@ -331,6 +331,7 @@ class Toon:
         stacked = np.empty((len(uniq), h, w, 3), dtype=np.uint8)
         found = np.zeros(len(uniq), dtype=bool)
         digests = [None] * len(uniq)
+        shot = None
         if ctx is not None:
             shot = _shot_digest(common, head is not None)
             for i, (d, r) in enumerate(zip(uniq.tolist(), rows.tolist())):
@@ -344,6 +345,7 @@ class Toon:
         jobs = [
             {
                 **common,
+                "shot": shot.hex() if shot is not None else None,  # a GL thread's renderer is kept per shot
                 "vertices": meshes.vertices[rows[c]],
                 "normals": meshes.normals[rows[c]],
                 "cam_positions": cams.positions[uniq[c]],
@@ -436,8 +438,9 @@ def render_chunk(job: dict, out: list | None = None):
     """
     w, h, s = job["width"], job["height"], job["supersample"]
     hv = job["head_vertices"]
-    try:
-        renderer = ToonGL(
+
+    def make() -> ToonGL:
+        return ToonGL(
             w,
             h,
             s,
@@ -452,6 +455,9 @@ def render_chunk(job: dict, out: list | None = None):
             job["head_ids"],
             job.get("head_paint") if hv is not None else None,
         )
+
+    try:
+        renderer, kept = kept_renderer(job.get("shot"), make)
     except GLUnavailable:
         return render_chunk_reference(job, out)
     n = len(job["fov_deg"])
@@ -462,8 +468,13 @@ def render_chunk(job: dict, out: list | None = None):
             camera = frame_camera(job["cam_positions"][i], job["cam_targets"][i], job["cam_ups"][i], fov, w * s, h * s)
             pose = job["head_pose"][i] if hv is not None else None
             renderer.render(job["vertices"][i], job["normals"][i], camera, pose, out=images[i])
+    except BaseException:
+        if kept:
+            drop_kept_renderer()
+        raise
     finally:
-        renderer.close()
+        if not kept:
+            renderer.close()
     return images
 
 

@@ -222,6 +222,18 @@ def test_the_same_job_gives_the_same_pixels(scene):
     assert np.array_equal(first, np.concatenate([render_chunk({**jobs[0], **_one(jobs[0], i)}) for i in range(2)]))
 
 
+def test_a_kept_renderer_draws_as_a_fresh_one_after_another_shot(scene):
+    # a thread keeps its renderer for the next chunk of the same shot (an edit redraws a
+    # drawing or two); another shot in between must leave nothing behind
+    gl, _, jobs = _frames(scene)
+    _, _, other_jobs = _frames(scene, outline_color=[1.0, 1.0, 1.0], supersample=1)
+    assert jobs[0]["shot"] != other_jobs[0]["shot"]
+    again = render_chunk(jobs[0])  # this thread's renderer was made for the other shot meanwhile
+    assert np.array_equal(again, gl[: len(again)])
+    assert np.array_equal(render_chunk(jobs[0]), again)  # and kept for this one now
+    assert np.array_equal(render_chunk({**jobs[0], "shot": None}), again)  # a renderer of its own, not kept
+
+
 _PER_DRAWING = ("vertices", "normals", "cam_positions", "cam_targets", "cam_ups", "fov_deg", "head_pose")
 
 
