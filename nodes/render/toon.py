@@ -20,7 +20,7 @@ from hairgraph.types import Animation, Camera, HeadMesh
 from hairgraph.types.animation import CameraError
 from hairgraph.types.render import Frames, ThicknessMeshes
 
-from ..common.digest import digest_update
+from ..common.digest import digest
 from ._toon import (
     FIRST_LOCK_ID,
     HEAD_ID,
@@ -397,19 +397,12 @@ class Toon:
 def _shot_digest(common: dict, with_head: bool) -> bytes:
     """SHA-256 of what every drawing of the shot shares: size, style, palette, background,
     topology, ids, the head and its colours (the ``common`` part of a chunk's job)."""
-    import hashlib
-
-    h = hashlib.sha256(b"toon-shot|" + (b"head" if with_head else b"no head"))
-    digest_update(h, common)
-    return h.digest()
+    return bytes.fromhex(digest(common, prefix=b"toon-shot|" + (b"head" if with_head else b"no head")))
 
 
 def _drawing_digest(shot: bytes, meshes: ThicknessMeshes, row: int, cams, head_pose, frame: int) -> str:
     """The digest of one drawing: the shot's, its lock meshes, its camera, its head pose."""
-    import hashlib
-
-    h = hashlib.sha256(shot)
-    for a in (
+    parts = (
         meshes.vertices[row],
         meshes.normals[row],
         cams.positions[frame],
@@ -417,9 +410,8 @@ def _drawing_digest(shot: bytes, meshes: ThicknessMeshes, row: int, cams, head_p
         cams.ups[frame],
         np.float64(cams.fov_deg[frame]),
         head_pose[frame],
-    ):
-        digest_update(h, np.asarray(a))
-    return h.hexdigest()
+    )
+    return digest(*(np.asarray(a) for a in parts), prefix=shot)
 
 
 def render_chunk(job: dict, out: list | None = None):
