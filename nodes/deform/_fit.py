@@ -11,9 +11,10 @@ exist the one that stays outside the head (by the point's clearance), is not hid
 behind the head from the camera, and turns the segment least from the matched unit's
 is taken. Where the ray is out of reach the segment points at the ray's closest point,
 which keeps its image angle exactly but draws it shorter; a lock whose stroke is longer
-than it can look is therefore scaled down as a whole (the image spacing times alpha <
-1, found by bisection) so that its shape, the quantity Eq. 1 measures, is kept. The
-segment lengths are never changed. Pure numpy, vectorised over locks.
+than it can look is therefore scaled down as a whole (the image spacing times alpha < 1,
+the largest the construction reaches: ``largest_reachable_scale``) so that its shape, the
+quantity Eq. 1 measures, is kept. The segment lengths are never changed. Pure numpy,
+vectorised over locks.
 """
 
 from __future__ import annotations
@@ -257,7 +258,7 @@ def smooth_polyline(poly: np.ndarray, per_segment: int = 8) -> np.ndarray:
     return out
 
 
-def _fit_once(points, target_uv, cam, frame, clear, bisections):
+def _fit_once(points, target_uv, cam, frame, clear, scale_bits):
     target_uv = smooth_polyline(target_uv)
     B = points.shape[0]
     alpha = np.ones(B)
@@ -268,7 +269,7 @@ def _fit_once(points, target_uv, cam, frame, clear, bisections):
         total = polyline_lengths(target_uv[idx])[0].sum(1)
         guess = np.clip(covered[idx] / np.maximum(total, 1e-12), 2e-3, 1.0 - 1e-6)
         keep, alpha[idx] = largest_reachable_scale(
-            points[idx], target_uv[idx], cam, frame.subset(idx), clear[idx], guess, 0.5**bisections
+            points[idx], target_uv[idx], cam, frame.subset(idx), clear[idx], guess, 0.5**scale_bits
         )
         best[idx], outside[idx], visible[idx] = keep[0], keep[2], keep[3]
     return best, alpha, outside, visible
@@ -336,7 +337,7 @@ def fit_to_stroke(
     frame: HeadFrame,
     clear: np.ndarray,
     *,
-    bisections: int = 12,
+    scale_bits: int = 12,
 ):
     """The key pose of B locks whose projections follow their target polylines.
 
@@ -346,13 +347,14 @@ def fit_to_stroke(
     clear: (B, P) float64, metres each point stays outside the colliders
     returns: points (B, P, 3) float64 (segment lengths as given), alpha (B,) float64 (the
         image scale used: 1 where the stroke is reachable), outside (B,) bool, visible
-        (B,) bool (False: no direction kept that lock outside the head / in sight)
+        (B,) bool (False: no direction kept that lock outside the head / in sight);
+        a too-long stroke's scale is found to within 2^-scale_bits
 
     The construction puts the lock's points on the stroke's curve; ``polish`` then fits
     Eq. 1's measure itself, where the lock's chords and the stroke's differ.
     """
     target_uv = np.asarray(target_uv, np.float64)
-    best, alpha, outside, visible = _fit_once(points, target_uv, cam, frame, clear, bisections)
+    best, alpha, outside, visible = _fit_once(points, target_uv, cam, frame, clear, scale_bits)
     scaled = target_uv[:, :1] + alpha[:, None, None] * (target_uv - target_uv[:, :1])
     return polish(best, scaled, cam, frame, clear), alpha, outside, visible
 
@@ -367,6 +369,7 @@ INVISIBLE_MISFIT = 1e-2
 # nowhere (on the shipped graphs' key frames it stops 40% of the iterations sooner)
 SLOW_BELOW = 0.5
 SLOW_GAIN = 1e-2
+INITIAL_DAMPING = 1e-3  # Levenberg-Marquardt's first damping, relative to J^T J's diagonal
 
 
 class PolishProblem:
@@ -465,9 +468,7 @@ def polish(points: np.ndarray, target_uv: np.ndarray, cam: Camera, frame: HeadFr
     return np.where((cost < before)[:, None, None], problem.pose(x), points)
 
 
-def levenberg_marquardt(
-    problem: PolishProblem, x0: np.ndarray, *, max_iterations: int = 80, ftol: float = 1e-10, damping0: float = 1e-3
-):
+def levenberg_marquardt(problem: PolishProblem, x0: np.ndarray, *, max_iterations: int = 80, ftol: float = 1e-10):
     """Minimise every lock's sum of squared residuals at once: B small problems, one solver.
 
     x0: (B, 2L) float64 -> x (B, 2L) float64, cost (B,) float64 (sum of squares at x).
@@ -485,7 +486,7 @@ def levenberg_marquardt(
     x = x0.copy()
     r = problem.residuals(x)
     cost = (r * r).sum(1)
-    damping = np.full(B, float(damping0))
+    damping = np.full(B, INITIAL_DAMPING)
     grow = np.full(B, 2.0)
     active = np.ones(B, bool)
     eye = np.eye(n)
