@@ -361,6 +361,7 @@ def fit_to_stroke(
 
 COLLISION_PX_PER_MM = 20.0  # weight of a clearance violation against a pixel of misfit
 ANGLE_PX_PER_RAD = 100.0  # weight of an Eq. 1 angle misfit against a pixel
+CLEARANCE_STEP = 1e-6  # m: the head distance's difference step in the polish's Jacobian
 # a lock whose sum of squared residuals is this low (px^2: a hundredth of a pixel over its
 # points) is done: further steps cannot show
 INVISIBLE_MISFIT = 1e-2
@@ -424,29 +425,90 @@ class PolishProblem:
             hit = np.maximum(self.clear[lock] - head.distance(q), 0.0)[:, 1:] * (1000.0 * COLLISION_PX_PER_MM)
         return np.concatenate([fit, turn, hit], axis=1)
 
-    def jacobian_blocks(self, x: np.ndarray, lock=None, f0: np.ndarray | None = None) -> np.ndarray:
-        """The residuals' forward differences, lock by lock.
+    def jacobian(self, x: np.ndarray, lock=None) -> np.ndarray:
+        """The residuals' derivatives, lock by lock, by the chain rule.
 
-        x: (N, 2L) float64 angles of the locks ``lock`` ((N,) int; None: all B); f0: (N, 4L)
-        their residuals at x, when known -> (N, 4L, 2L) float64, d row / d angle.
+        x: (N, 2L) float64 angles of the locks ``lock`` ((N,) int; None: all B) -> (N, 4L,
+        2L) float64, d row / d angle.
 
-        The Jacobian is block diagonal (locks are independent), so all 2L evaluations are
-        one residual call over 2L N locks, with scipy's step (sqrt(eps) max(1, |x|),
-        signed) and dx: assembled block-diagonally it is scipy's sparse 2-point
-        differencing, bit for bit (tests/nodes/deform/test_fit.py).
+        Each segment's direction turns by its rotation vector (the left Jacobian of SO(3)
+        gives the turn of a small change of it), a point moves with every segment before
+        it, the pinhole projection and the equal-arc-length resampling (each resampled
+        point a blend of the two projected points about it, at a fraction set by the arc
+        lengths) are differentiated exactly; only the head's distance is differenced, in
+        3D (CLEARANCE_STEP), since its colliders are a sampled field. It costs a few
+        residual evaluations, where forward differences of the angles cost 2L;
+        tests/nodes/deform/test_fit.py checks it against scipy's differencing.
         """
         lock = self.every if lock is None else np.asarray(lock)
-        N, n, m = len(lock), self.n, 4 * self.L
-        h = np.finfo(np.float64).eps ** 0.5 * ((x >= 0) * 2.0 - 1.0) * np.maximum(1.0, np.abs(x))
-        col = np.arange(n)
-        trial = np.broadcast_to(x, (n, N, n)).copy()  # row j: angle j moved
-        trial[col, :, col] = x[:, col].T + h[:, col].T
-        batch = np.tile(lock, n)
-        f = self.residuals(trial.reshape(-1, n), batch, self.frame.subset(batch)).reshape(n, N, m)
-        if f0 is None:
-            f0 = self.residuals(x, lock, self.frame.subset(lock))
-        dx = (x + h) - x
-        return (f - f0[None]).transpose(1, 2, 0) / dx[:, None, :]
+        N, L = len(lock), self.L
+        P, n = L + 1, 2 * L
+        rv = x.reshape(N, L, 2)
+        e1, e2 = self.e1[lock], self.e2[lock]
+        omega = rv[..., :1] * e1 + rv[..., 1:] * e2  # (N, L, 3)
+        seg = rotate_by(self.d0[lock], omega) * self.length[lock][..., None]  # as ``pose``
+        root = self.root[lock]
+        q = np.concatenate([root, root + np.cumsum(seg, axis=1)], axis=1)  # (N, P, 3)
+
+        # d seg_j / d x_jc = J_l(omega_j) e_c x seg_j, J_l = I + A [w]x + B [w]x^2
+        th2 = (omega * omega).sum(-1)
+        th = np.sqrt(th2)
+        small = th < 1e-4  # the series, where the closed forms lose their digits
+        safe2 = np.where(small, 1.0, th2)
+        A = np.where(small, 0.5 - th2 / 24.0, (1.0 - np.cos(th)) / safe2)
+        Bc = np.where(small, 1.0 / 6.0 - th2 / 120.0, (th - np.sin(th)) / (safe2 * np.where(small, 1.0, th)))
+        E = np.stack([e1, e2], axis=-2)  # (N, L, 2, 3)
+        w = omega[..., None, :]
+        wxe = cross(w, E)
+        t = E + A[..., None, None] * wxe + Bc[..., None, None] * cross(w, wxe)
+        dseg = cross(t, seg[..., None, :])  # (N, L, 2, 3)
+        # point k moves with segments j < k: (N, P, 3, n), column 2 j + c
+        before = np.arange(L)[None, :] < np.arange(P)[:, None]  # (P, L)
+        dq = np.where(before[None, :, None, :, None], dseg.transpose(0, 3, 1, 2)[:, None], 0.0).reshape(N, P, 3, n)
+
+        # the pinhole projection
+        uv, _ = self.cam.project(q)
+        b = self.cam.basis()
+        c = (q - np.asarray(self.cam.position, np.float64)) @ b.T
+        z = np.where(np.abs(c[..., 2]) < 1e-12, 1e-12, c[..., 2])
+        f = self.cam.focal_pixels()
+        d_uv = (f / z)[..., None, None] * (b[:2] - (c[..., :2] / z[..., None])[..., None] * b[2])  # (N, P, 2, 3)
+        duv = d_uv @ dq  # (N, P, 2, n)
+
+        # the equal-arc-length resampling (points_at_arc_length's segments and fractions)
+        sl, cum = polyline_lengths(uv)  # (N, L), (N, P)
+        u = (uv[:, 1:] - uv[:, :-1]) / np.where(sl > 0, sl, 1.0)[..., None]
+        dsl = (u[..., None, :] @ (duv[:, 1:] - duv[:, :-1]))[..., 0, :]  # (N, L, n)
+        dcum = np.concatenate([np.zeros((N, 1, n)), np.cumsum(dsl, axis=1)], axis=1)  # (N, P, n)
+        frac = np.arange(P) / (P - 1)
+        s = cum[:, -1:] * frac
+        i = np.clip((cum[:, None, :] <= s[:, :, None]).sum(-1) - 1, 0, P - 2)  # (N, P)
+        row = np.arange(N)[:, None]
+        sl_i = sl[row, i]
+        wt = np.where(sl_i > 0, (s - cum[row, i]) / np.where(sl_i > 0, sl_i, 1.0), 0.0)  # (N, P)
+        moved = frac[None, :, None] * dcum[:, -1:] - dcum[row, i] - wt[..., None] * dsl[row, i]
+        moved = np.where((sl_i > 0)[..., None], moved, 0.0)  # (N, P, n): d fraction x segment length
+        deq = (1.0 - wt)[..., None, None] * duv[row, i] + wt[..., None, None] * duv[row, i + 1]
+        deq += u[row, i][..., None] * moved[:, :, None, :]  # (N, P, 2, n)
+        eq = points_at_arc_length(uv, s, (sl, cum))
+
+        d_fit = deq[:, 1:].reshape(N, n, n)
+        d = eq[:, 1:] - eq[:, :-1]  # (N, L, 2)
+        dd = deq[:, 1:] - deq[:, :-1]
+        r2 = (d * d).sum(-1)
+        d_turn = (d[..., :1] * dd[..., 1, :] - d[..., 1:] * dd[..., 0, :]) / np.where(r2 > 0, r2, np.inf)[..., None]
+        d_turn = d_turn * ANGLE_PX_PER_RAD  # (N, L, n)
+
+        d_hit = np.zeros((N, L, n))
+        if self.frame.colliders is not None:
+            head = self.frame.subset(lock)
+            probe = q[:, 1:, None, :] + CLEARANCE_STEP * np.concatenate([np.zeros((1, 3)), np.eye(3)])  # (N, L, 4, 3)
+            dist = head.distance(probe.reshape(N, 4 * L, 3)).reshape(N, L, 4)
+            grad = (dist[..., 1:] - dist[..., :1]) / CLEARANCE_STEP  # (N, L, 3)
+            inside = self.clear[lock][:, 1:] - dist[..., 0] > 0.0
+            d_hit = np.where(inside[..., None], -(grad[..., None, :] @ dq[:, 1:])[..., 0, :], 0.0)
+            d_hit *= 1000.0 * COLLISION_PX_PER_MM
+        return np.concatenate([d_fit, d_turn, d_hit], axis=1)
 
 
 def polish(points: np.ndarray, target_uv: np.ndarray, cam: Camera, frame: HeadFrame, clear: np.ndarray):
@@ -494,9 +556,10 @@ def levenberg_marquardt(problem: PolishProblem, x0: np.ndarray, *, max_iteration
         idx = np.flatnonzero(active)
         if not len(idx):
             break
-        J = problem.jacobian_blocks(x[idx], idx, r[idx])  # (N, 4L, 2L)
-        g = np.einsum("nmi,nm->ni", J, r[idx])
-        H = np.einsum("nmi,nmj->nij", J, J)
+        J = problem.jacobian(x[idx], idx)  # (N, 4L, 2L)
+        Jt = J.transpose(0, 2, 1)
+        g = (Jt @ r[idx][..., None])[..., 0]
+        H = Jt @ J
         diag = np.einsum("nii->ni", H)
         scale = np.maximum(diag, 1e-12 * diag.max(axis=1, keepdims=True) + 1e-300)
         A = H + damping[idx, None, None] * scale[:, :, None] * eye

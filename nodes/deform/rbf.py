@@ -207,7 +207,7 @@ def key_digest(shared: str, db: MotionDB, sketch, seq, frm, sketched, lead: int)
     )
 
 
-@node("deform.rbf", version=3, category="Deform")
+@node("deform.rbf", version=4, category="Deform")
 class DeformRBF:
     """Paper Eq. 3: bend each key frame's matched unit onto its sketch, lengths kept, hair
     outside the head.

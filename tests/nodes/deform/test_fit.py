@@ -1,12 +1,11 @@
-"""deform._fit's key-frame polish: PolishProblem's batched Jacobian is scipy's own sparse
-forward differencing, bit for bit, and the batched Levenberg-Marquardt solver fits each
+"""deform._fit's key-frame polish: PolishProblem's chain-rule Jacobian is scipy's
+differencing of its residuals, and the batched Levenberg-Marquardt solver fits each
 lock as well as scipy's least_squares fits that lock alone, never worse than its start."""
 
 from __future__ import annotations
 
 import numpy as np
 from scipy.optimize._numdiff import approx_derivative
-from scipy.sparse import block_diag
 
 from hairgraph.types import Colliders
 from hairgraph_nodes.common.arc_length import resample_equal_arc
@@ -32,19 +31,27 @@ def _problem(B=5, P=9, seed=3):
     return PolishProblem(points, target, CAM, HeadFrame(pose, head), clear)
 
 
-def test_the_jacobian_is_scipys_sparse_differencing_bit_for_bit():
+def test_the_jacobian_is_scipys_differencing_of_the_residuals():
     problem = _problem()
-    B, n, m = problem.B, problem.n, 4 * problem.L
-    fun = lambda x: problem.residuals(x.reshape(B, n)).ravel()  # noqa: E731
-    sparsity = block_diag([np.ones((m, n))] * B)
-    assert (problem.residuals(np.zeros((B, n)))[:, 3 * problem.L :] > 0).any()  # a lock inside the clearance
+    B, n, L = problem.B, problem.n, problem.L
+    assert (problem.residuals(np.zeros((B, n)))[:, 3 * L :] > 0).any()  # a lock inside the clearance
     rng = np.random.default_rng(0)
-    for x in (np.zeros(B * n), rng.normal(0.0, 0.2, B * n)):  # the start, and a pose along the way
-        ours = block_diag(list(problem.jacobian_blocks(x.reshape(B, n))))
-        theirs = approx_derivative(fun, x, method="2-point", f0=fun(x), sparsity=sparsity)
-        assert ours.shape == theirs.shape == (B * m, B * n)
-        assert np.array_equal(ours.toarray(), theirs.toarray())
-        assert np.abs(ours.toarray()).max() > 0  # not an empty matrix matching an empty one
+    # the start, a tiny turn (the series), poses along the way and far from the start
+    for x in (np.zeros((B, n)), np.full((B, n), 1e-6), rng.normal(0.0, 0.2, (B, n)), rng.normal(0.0, 1.0, (B, n))):
+        ours = problem.jacobian(x)
+        assert ours.shape == (B, 4 * L, n)
+        for b in range(B):
+            lock = np.array([b])
+            head = problem.frame.subset(lock)
+            lock_residuals = lambda v, lock=lock, head=head: problem.residuals(v[None], lock, head)[0]  # noqa: E731
+            theirs = approx_derivative(lock_residuals, x[b], method="3-point")
+            scale = np.abs(theirs).max()
+            assert scale > 0  # not an empty matrix matching an empty one
+            # the image rows exactly (to differencing's own error); the clearance rows to
+            # the 3D difference of the head's distance
+            assert np.abs(ours[b, : 3 * L] - theirs[: 3 * L]).max() <= 1e-7 * scale
+            assert np.abs(ours[b, 3 * L :] - theirs[3 * L :]).max() <= 2e-5 * scale
+    assert np.abs(problem.jacobian(np.zeros((B, n)))[:, 3 * L :]).max() > 0  # the clearance rows are live
 
 
 def test_a_batched_evaluation_gives_each_lock_its_own_rows():
@@ -80,7 +87,7 @@ def test_the_batched_solver_fits_each_lock_as_well_as_scipy_fits_it_alone():
         sol = least_squares(
             lambda v, lock=lock, head=head: problem.residuals(v[None], lock, head)[0],
             np.zeros(n),
-            jac=lambda v, lock=lock: problem.jacobian_blocks(v[None], lock)[0],
+            jac=lambda v, lock=lock: problem.jacobian(v[None], lock)[0],
             method="trf",
             max_nfev=200,
             ftol=1e-12,
