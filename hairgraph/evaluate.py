@@ -10,10 +10,12 @@ upstream only until it meets a cached value (memory first, then disk). A failing
 reports its id and reason; everything that does not depend on it still evaluates.
 
 An evaluation may ask for some shot frames only (``frames``), as Houdini cooks the
-frames asked for: frame-aware nodes (``NodeType.frame_aware``: meshes, drawings,
-exported frames) then compute just those, and the keys of those nodes and of
-everything downstream of them name the frames, so a partial result never stands in
-for a whole one. Frame-aware nodes keep their work per frame (``EvalContext.
+frames asked for: frame-aware nodes (``NodeType.frame_aware``: the transition's poses,
+meshes, drawings, exported frames) then compute just those, and the keys of those nodes
+and of everything downstream of them name the frames, so a partial result never stands
+in for a whole one. A node that shows other frames of its input than it makes (a hold:
+``NodeType.input_frames``) asks its inputs for those, as Gaffer's TimeWarp changes the
+context upstream. Frame-aware nodes keep their work per frame (``EvalContext.
 lookup_piece``), so the whole shot after a range (or a range after the whole shot)
 reuses every frame already made; their whole outputs are kept in memory only, as the
 pieces are what the disk holds.
@@ -169,6 +171,8 @@ class Evaluator:
         self._frame_dependent: set[str] = set()
         self._fd_revision = -1
         self._frames: tuple[int, ...] | None = None
+        self._node_frames: dict[str, tuple[int, ...] | None] = {}
+        self._topo: tuple[int, list[str]] = (-1, [])
         self.cancel_event = threading.Event()
         self._listeners: list[Callable[[str, dict], None]] = []
         self._unsubscribe = graph.subscribe(self._on_graph_change)
@@ -265,7 +269,8 @@ class Evaluator:
         a frame request the frames too where the node or anything upstream of it is
         frame-aware (its output then holds only those frames)."""
         k = self.key(node_id)
-        if self._frames is None:
+        frames = self._node_frames.get(node_id, self._frames)
+        if frames is None:
             return k
         g = self.graph
         if self._fd_revision != g.revision:
@@ -276,7 +281,33 @@ class Evaluator:
             return k
         from .frame_set import format_frames
 
-        return hashlib.sha256(f"{k}|frames|{format_frames(self._frames)}".encode()).hexdigest()
+        return hashlib.sha256(f"{k}|frames|{format_frames(frames)}".encode()).hexdigest()
+
+    def _frames_per_node(self, targets: list[str]) -> dict[str, tuple[int, ...] | None]:
+        """The shot frames each node is evaluated for: the request's at the targets and,
+        upstream of a node that shows other frames of its inputs than it makes
+        (``NodeType.input_frames``: a hold), the frames it needs them to hold; a node
+        reached along several paths gets them all, None (the whole shot) above all."""
+        g = self.graph
+        if not any(n.type.input_frames is not None for n in g.nodes.values()):
+            return {}
+        if self._topo[0] != g.revision:
+            self._topo = (g.revision, g.topological_order())
+        need: dict[str, set[int] | None] = {nid: set(self._frames) for nid in targets}
+        for nid in reversed(self._topo[1]):
+            if nid not in need:
+                continue
+            frames = need[nid]
+            nt = g.nodes[nid].type
+            if frames is not None and nt.input_frames is not None:
+                shown = nt.input_frames(nt.instantiate(), dict(g.nodes[nid].params), tuple(sorted(frames)))
+                frames = None if shown is None else {int(t) for t in shown if int(t) >= 0}
+            for e in g.input_edges(nid):
+                if e.src not in need:
+                    need[e.src] = None if frames is None else set(frames)
+                elif need[e.src] is not None:
+                    need[e.src] = None if frames is None else need[e.src] | frames
+        return {nid: None if fr is None else tuple(sorted(fr)) for nid, fr in need.items()}
 
     # evaluation ------------------------------------------------------------------------
     def evaluate(self, targets: list[str] | None = None, frames=None) -> EvalResult:
@@ -298,6 +329,7 @@ class Evaluator:
                 raise GraphError(f"{g.nodes[nid].type_id} has no output {port!r}", node=nid, field=port)
             wanted.append((nid, port or None))
         self._refresh_fingerprints()
+        self._node_frames = self._frames_per_node([nid for nid, _ in wanted]) if self._frames is not None else {}
 
         outputs: dict[str, dict[str, Any]] = {}
         stats: dict[str, NodeStats] = {}
@@ -416,7 +448,7 @@ class Evaluator:
             executor=self.executor,
             disk=self.disk,
             node_key=key,
-            frames=self._frames if nt.frame_aware else None,
+            frames=self._node_frames.get(nid, self._frames) if nt.frame_aware else None,
             memory=self.memory,
             piece_scope=f"{nt.type_id}@{nt.version}",
         )

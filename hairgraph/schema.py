@@ -258,10 +258,15 @@ class NodeType:
     fingerprint: Callable[..., Any] | None = None
     # Side-effect nodes (exports) always run when pulled and are never disk-cached.
     side_effect: bool = False
-    # Frame-aware nodes (per-frame work: meshes, drawings, exported frames) compute only
+    # Frame-aware nodes (per-frame work: poses, meshes, drawings, exported frames) compute only
     # the shot frames an evaluation asks for (``EvalContext.frames``); their cache key,
     # and that of everything downstream, then names the frames.
     frame_aware: bool = False
+    # A node that shows other frames of its input than it makes (a hold, a time warp):
+    # ``input_frames(params, frames) -> iterable of frames``, the shot frames its inputs
+    # must hold for it to make ``frames`` (as Gaffer's TimeWarp changes the context its
+    # inputs are computed in); None: the same frames.
+    input_frames: Callable[..., Any] | None = None
     # {from_type_version: fn(params) -> params}: how older saved params are upgraded.
     migrations: dict[int, Callable[[dict], dict]] = field(default_factory=dict)
     source: str = "builtin"
@@ -340,6 +345,7 @@ def node(
             if p.default is not MISSING:
                 p.validate(_jsonable(p.default))  # a bad default is the author's bug: fail early
         fp = getattr(cls, "fingerprint", None)
+        window = getattr(cls, "input_frames", None)
         doc = inspect.getdoc(cls) or ""
         nt = NodeType(
             type_id=type_id,
@@ -352,6 +358,7 @@ def node(
             params=params,
             wants_context=wants_context,
             fingerprint=fp,
+            input_frames=window,
             side_effect=side_effect,
             frame_aware=frame_aware,
             migrations=dict(migrations or {}),

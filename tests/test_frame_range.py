@@ -124,6 +124,27 @@ def test_frames_past_the_shot_are_one_clear_line(run_cli, tmp_path):
     assert res.returncode == 2 and "--frames" in res.stderr
 
 
+def test_a_frame_request_makes_only_the_poses_its_frames_show():
+    g = _small_wind_demo()
+    ev = Evaluator(g)
+    part = ev.evaluate(["toon.frames"], frames=[31])
+    assert part.ok, part.errors
+    poses = part.outputs["transition"]["animation"]
+    made = np.flatnonzero(np.isfinite(poses.points).all(axis=(1, 2, 3)))
+    # on twos, frame 31 may show the drawing of 30 (on.twos' input_frames); the toon
+    # paints the scalp where the roots are in frame 0 (its input_frames); nothing else
+    assert made.tolist() == [0, 30, 31]
+    assert part.stats["transition"].cached is None
+    whole = ev.evaluate(["toon.frames"])
+    shot = whole.outputs["transition"]["animation"]
+    assert np.isfinite(shot.points).all()
+    for t in made:  # the poses of the whole shot, bit for bit
+        np.testing.assert_array_equal(poses.points[t], shot.points[t])
+        np.testing.assert_array_equal(poses.boundary[t], shot.boundary[t])
+        np.testing.assert_array_equal(poses.head_pose[t], shot.head_pose[t])
+    np.testing.assert_array_equal(part.values[("toon", "frames")].frame(31), whole.values[("toon", "frames")].frame(31))
+
+
 def test_frames_made_by_one_request_are_reused_by_the_next():
     g = _small_wind_demo()
     ev = Evaluator(g)

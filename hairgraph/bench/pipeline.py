@@ -124,7 +124,7 @@ FRAME_RANGE = "10-19"
 
 
 def _render_seconds(graph, res) -> float:
-    """Seconds of the frame-aware nodes (meshes, drawings, exported frames) in a run."""
+    """Seconds of the frame-aware nodes (poses, meshes, drawings, exported frames) in a run."""
     return sum(st.seconds for nid, st in res.stats.items() if graph.nodes[nid].type.frame_aware)
 
 
@@ -198,7 +198,7 @@ def bench_graph(repeats: int) -> tuple[dict, dict, dict]:
         "recomputed_after_changing_c": recomputed,
         "frames": frames,
         "cold_run_cache_bytes_written": cache_bytes,  # the issue's bound: <= 100 MB
-        "render_nodes": "the frame-aware nodes: render.thickness, render.toon and the exports",
+        "render_nodes": "the frame-aware nodes: timeline.transition, render.thickness, render.toon and the exports",
     }
     return results, ratios, info
 

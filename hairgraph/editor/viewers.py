@@ -78,6 +78,11 @@ class Motion:
     def n_frames(self) -> int:
         return int(self.points.shape[0])
 
+    def made(self, t: int) -> bool:
+        """Whether frame ``t`` was made (an evaluation of the viewed frame first leaves
+        the others of an Animation NaN until the background pass)."""
+        return 0 <= t < self.n_frames and bool(np.isfinite(self.points[t]).all())
+
     def locks(self, t: int, highlight: str | None = None) -> list[render2d.Lock]:
         out = []
         for k, lid in enumerate(self.lock_ids):
@@ -376,8 +381,8 @@ class FrameViewer(QWidget):
     def has_frame(self, t: int) -> bool:
         """Whether frame ``t`` has a rendered image here (an evaluation of the viewed
         frame first leaves the others for the background pass: frame_image -1)."""
-        if self.frames is None:
-            return True  # the animation itself is shown: every frame is there
+        if self.frames is None:  # the animation itself is shown
+            return self.motion is None or self.motion.made(t)
         if self.frame_index is None:
             return 0 <= t < len(self.frames)
         return 0 <= t < len(self.frame_index) and int(self.frame_index[t]) >= 0
@@ -405,12 +410,14 @@ class FrameViewer(QWidget):
             self.scene.fixed_cam = cam
             if cam is None:
                 self.scene.image_size = None
-            pose = m.head_pose[t] if m.head_pose is not None else None
-            self.scene.set_content(self.head, m.locks(t), pose)
+            pending = not m.made(t)
+            pose = m.head_pose[t] if m.head_pose is not None and not pending else None
+            self.scene.set_content(self.head, [] if pending else m.locks(t), pose)
             n = m.n_frames
         else:
             n = 0
-        self.label.setText(f"{t + 1 if n else 0} / {n}  @ {FPS:.0f} fps" + ("  (rendering)" if pending else ""))
+        note = ("  (rendering)" if self.frames is not None else "  (computing)") if pending else ""
+        self.label.setText(f"{t + 1 if n else 0} / {n}  @ {FPS:.0f} fps" + note)
         self.frame_changed.emit(t)
 
     def _toggle_play(self, on: bool):

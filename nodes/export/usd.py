@@ -23,11 +23,13 @@ from ._atomic import atomic_path
 USD_SUFFIXES = (".usd", ".usda", ".usdc")
 
 
-def curve_samples(animation: Animation):
-    """points (T, K, N+2, 3) float32 (phantom ends included), widths (T, K, N) float32
-    metres, normals (T, K, N, 3) float32 unit, from the boundaries (T, K, N, 2, 3)."""
-    b = np.asarray(animation.boundary, dtype=np.float64)
-    centre, _, half_width, _, depth = lock_frames(b, np.asarray(animation.points, dtype=np.float64))
+def curve_samples(animation: Animation, drawings=None):
+    """points (D, K, N+2, 3) float32 (phantom ends included), widths (D, K, N) float32
+    metres, normals (D, K, N, 3) float32 unit, from the boundaries (T, K, N, 2, 3) of the
+    frames ``drawings`` ((D,) int; None: all T, D = T)."""
+    pick = slice(None) if drawings is None else np.asarray(drawings, dtype=np.int64)
+    b = np.asarray(animation.boundary[pick], dtype=np.float64)
+    centre, _, half_width, _, depth = lock_frames(b, np.asarray(animation.points[pick], dtype=np.float64))
     first = 2.0 * centre[:, :, :1] - centre[:, :, 1:2]
     last = 2.0 * centre[:, :, -1:] - centre[:, :, -2:-1]
     pts = np.concatenate([first, centre, last], axis=2)
@@ -40,7 +42,10 @@ def write_stage(path, animation: Animation, head: HeadMesh | None, first_frame: 
 
     t_n, k_n = animation.n_frames, len(animation.lock_ids)
     times = list(range(t_n)) if shot_frames is None else [int(t) for t in shot_frames]
-    pts, widths, normals = curve_samples(animation)
+    # only the drawings those frames show (a frame request leaves the others unmade)
+    drawings = sorted({int(animation.drawing[t]) for t in times})
+    row = {d: i for i, d in enumerate(drawings)}
+    pts, widths, normals = curve_samples(animation, drawings)
     n_cv = pts.shape[2]
     stage = Usd.Stage.CreateNew(str(path))
     try:
@@ -69,7 +74,7 @@ def write_stage(path, animation: Animation, head: HeadMesh | None, first_frame: 
         p_attr, w_attr, n_attr = curves.CreatePointsAttr(), curves.CreateWidthsAttr(), curves.CreateNormalsAttr()
         ext_attr = curves.CreateExtentAttr()
         for t in times:
-            d = int(animation.drawing[t])
+            d = row[int(animation.drawing[t])]
             tc = Usd.TimeCode(first_frame + t)
             p = pts[d].reshape(-1, 3)
             p_attr.Set(Vt.Vec3fArray.FromNumpy(p), tc)

@@ -215,6 +215,11 @@ class Toon:
     chunk_frames = Param(12, min=1, max=100_000, doc="drawings per chunk of work (a task on a cluster)")
     frames = Out(Frames, doc="each distinct drawing once, and the drawing each frame shows")
 
+    def input_frames(self, params: dict, frames: tuple) -> list[int]:
+        """The frames asked for and the shot's first: the scalp is painted where the
+        roots sit on the head in frame 0, so that every drawing has the same scalp."""
+        return sorted({0, *frames})
+
     def compute(self, meshes, animation, head=None, *, ctx=None, **p) -> dict:
         w, h, s = int(p["width"]), int(p["height"]), int(p["supersample"])
         t_n, k_n = animation.n_frames, meshes.n_locks

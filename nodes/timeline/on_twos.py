@@ -50,6 +50,11 @@ class OnTwos:
     keys = Param([], kind="list", doc="more key frames to show (the hold restarts at each)")
     held = Out(Animation, doc="the animation with each drawing held")
 
+    def input_frames(self, params: dict, frames: tuple) -> list[int]:
+        """Frame t shows the drawing of a frame at most hold - 1 before it (where its
+        hold began), whatever the key frames: those are the input's frames it needs."""
+        return [t - back for t in frames for back in range(int(params["hold"]))]
+
     def compute(self, animation, units=None, *, hold, hold_camera, keys=(), ctx=None):
         T = animation.n_frames
         if not all(

@@ -137,12 +137,20 @@ def settle(
     return pts2, bnd2, head
 
 
-@node("timeline.transition", version=3, category="Timeline", migrations={1: lambda p: {**p, "settle_frames": 0}})
+@node(
+    "timeline.transition",
+    version=3,
+    category="Timeline",
+    frame_aware=True,
+    migrations={1: lambda p: {**p, "settle_frames": 0}},
+)
 class Transition:
     """Blend each key frame's unit into the next with S(t) (paper Eq. 4), into an Animation.
 
     Output Animation (T = the camera track's frames): points (T, K, L+1, 3) float32,
     boundary (T, K, L+1, 2, 3) float32, head_pose (T, 4, 4) float32, drawing arange(T).
+    An evaluation of some frames only (the editor's viewed frame, ``run --frames``) makes
+    just those, bit for bit as in the whole shot; the others are NaN.
     """
 
     units = In(DeformedUnits, doc="one deformed unit per key frame (deform.rbf)")
@@ -197,12 +205,19 @@ class Transition:
                 )
             return pts, bnd, head
 
-        # Every frame is made on its own: the two halves of the shot on two threads
-        # (numpy lets go of the GIL in its loops), the same bits as the shot at once.
-        halves = np.array_split(np.arange(T), 2) if T >= 16 else [np.arange(T)]
+        # Every frame is made on its own: the two halves of the frames asked for on two
+        # threads (numpy lets go of the GIL in its loops), the same bits as all at once.
+        wanted = ctx.shot_frames(T)
+        halves = np.array_split(wanted, 2) if len(wanted) >= 16 else [wanted]
         with ThreadPoolExecutor(max_workers=len(halves)) as pool:
             parts = list(pool.map(poses, halves))
-        pts, bnd, head = (np.concatenate([part[i] for part in parts]) for i in range(3))
+        made = [np.concatenate([part[i] for part in parts]) for i in range(3)]
+        if len(wanted) == T:
+            pts, bnd, head = made
+        else:  # the frames not asked for are not made: NaN, never a pose that looks real
+            pts, bnd, head = (np.full((T,) + m.shape[1:], np.nan) for m in made)
+            for whole, part in zip((pts, bnd, head), made):
+                whole[wanted] = part
         ctx.progress(1.0)
         anim = Animation(
             points=pts.astype(np.float32),

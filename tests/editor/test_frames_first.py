@@ -71,3 +71,40 @@ def test_a_frame_not_drawn_yet_says_so(make_window, qtbot):
     w.frame_viewer.slider.setValue(2)
     assert not w.frame_viewer.has_frame(2)
     assert w.frame_viewer.image.image is None and "rendering" in w.frame_viewer.image.placeholder
+
+
+def test_a_pose_not_made_yet_says_so(make_window, qtbot):
+    # an Animation of a frame request (no renderer in the graph): the frames not asked
+    # for are NaN until the background pass, and are never drawn as lines
+    from hairgraph.types import Animation, CameraTrack
+
+    w = make_window(auto_eval=False)
+    T, K, P = 3, 2, 4
+    points = np.full((T, K, P, 3), np.nan, np.float32)
+    points[1] = np.linspace(0.0, 0.1, K * P * 3, dtype=np.float32).reshape(K, P, 3)
+    boundary = np.repeat(points[:, :, :, None], 2, axis=3)
+    cam = CameraTrack(
+        np.tile([0.0, 0.0, 1.0], (T, 1)),
+        np.zeros((T, 3)),
+        np.tile([0.0, 1.0, 0.0], (T, 1)),
+        np.full(T, 30.0),
+        64,
+        48,
+        24.0,
+    )
+    anim = Animation(
+        points,
+        boundary,
+        np.full((T, 4, 4), np.nan, np.float32),
+        cam,
+        ("a", "b"),
+        ("", ""),
+        np.ones(K, np.float32),
+        24.0,
+        np.arange(T, dtype=np.int32),
+    )
+    w.frame_viewer.set_data({"transition": {"animation": anim}}, ["transition"], None)
+    w.frame_viewer.slider.setValue(1)
+    assert w.frame_viewer.has_frame(1) and "computing" not in w.frame_viewer.label.text()
+    w.frame_viewer.slider.setValue(2)
+    assert not w.frame_viewer.has_frame(2) and "computing" in w.frame_viewer.label.text()
