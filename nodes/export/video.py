@@ -47,7 +47,8 @@ def encode_mp4(path, frames: Frames, fps: float, quality: float, shot_frames=Non
                 img = frames.frame(int(t))
                 if any(p[1] for p in pad[:2]):
                     img = np.pad(img, pad, mode="edge")
-                picture = av.VideoFrame.from_ndarray(np.ascontiguousarray(img), format="rgb24").reformat(
+                # wrapped, not copied: swscale reads the drawing's own rows
+                picture = av.VideoFrame.from_numpy_buffer(np.ascontiguousarray(img), format="rgb24").reformat(
                     format="yuv420p"
                 )
                 shown = i
@@ -73,7 +74,7 @@ def gif_images(frames: Frames, width: int, used=None) -> list:
         # CPU of Pillow's (which first widens every pixel to four bytes), and within 0.6
         # levels on average of a Lanczos filter over the whole frame.
         images = [
-            av.VideoFrame.from_ndarray(np.ascontiguousarray(im), format="rgb24")
+            av.VideoFrame.from_numpy_buffer(np.ascontiguousarray(im), format="rgb24")
             .reformat(width=size[0], height=size[1], interpolation="AREA")
             .to_ndarray()
             for im in images
