@@ -145,6 +145,29 @@ def test_a_frame_request_makes_only_the_poses_its_frames_show():
     np.testing.assert_array_equal(part.values[("toon", "frames")].frame(31), whole.values[("toon", "frames")].frame(31))
 
 
+def test_a_frame_request_fits_only_the_key_frames_its_frames_show():
+    from hairgraph_nodes.common.key_spans import keys_shown
+
+    g = _small_wind_demo()
+    ev = Evaluator(g)
+    part = ev.evaluate(["toon.frames"], frames=[31])
+    assert part.ok, part.errors
+    units = part.outputs["deform"]["units"]
+    fitted = [m for m in range(units.n_keys) if units.fitted(m)]
+    # frames 0 (the scalp), 30 and 31 lie on or after the first key, before the second
+    assert fitted == np.flatnonzero(keys_shown(units.key_frames, [0, 30, 31])).tolist() == [0, 1]
+    assert part.stats["deform"].pieces == {"reused": 0, "computed": 2}
+    whole = ev.evaluate(["toon.frames"])
+    assert whole.stats["deform"].pieces == {"reused": 2, "computed": units.n_keys - 2}
+    all_units = whole.outputs["deform"]["units"]
+    assert np.isfinite(all_units.points).all()
+    for m in fitted:  # the whole shot's key frames, bit for bit
+        np.testing.assert_array_equal(units.points[m], all_units.points[m])
+        np.testing.assert_array_equal(units.boundary[m], all_units.boundary[m])
+    np.testing.assert_array_equal(units.head_pose, all_units.head_pose)
+    np.testing.assert_array_equal(units.key_offset, all_units.key_offset)
+
+
 def test_frames_made_by_one_request_are_reused_by_the_next():
     g = _small_wind_demo()
     ev = Evaluator(g)

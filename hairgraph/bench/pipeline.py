@@ -123,9 +123,18 @@ def bench_match(repeats: int) -> tuple[dict, dict, dict]:
 FRAME_RANGE = "10-19"
 
 
+RENDER_FAMILIES = ("timeline.", "render.", "export.")
+
+
 def _render_seconds(graph, res) -> float:
-    """Seconds of the frame-aware nodes (poses, meshes, drawings, exported frames) in a run."""
-    return sum(st.seconds for nid, st in res.stats.items() if graph.nodes[nid].type.frame_aware)
+    """Seconds of the per-frame nodes (poses, meshes, drawings, exported frames) in a run:
+    the frame-aware ones of the timeline, render and export families (deform.rbf is
+    frame-aware too, fitting the key frames a request shows, but it is not rendering)."""
+    return sum(
+        st.seconds
+        for nid, st in res.stats.items()
+        if graph.nodes[nid].type.frame_aware and graph.nodes[nid].type.type_id.startswith(RENDER_FAMILIES)
+    )
 
 
 def bench_graph(repeats: int) -> tuple[dict, dict, dict]:

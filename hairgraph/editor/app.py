@@ -130,6 +130,8 @@ class MainWindow(QMainWindow):
         self.panel = ParamPanel(self.doc)
         self._docks()
         self.live = LiveEvaluation(self.doc, self.frame_viewer, auto_eval, self)
+        # the key frame under the sketch in the key-frame view is drawn first too
+        self.live.also_shown = lambda: self.keyframe_viewer.shown_frames() if self.d_key.isVisible() else ()
         self._actions()
         self._menus()
         self.status_label = QLabel("")

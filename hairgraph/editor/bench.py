@@ -3,7 +3,8 @@
 This module owns the figures the editor's frame-first evaluation is for: with a copy
 of wind_demo open in the editor (offscreen) and frame 30 in the frame viewer, the time
 from an edit to that frame being redrawn in the viewer (``frames_shown``, after the
-viewers refreshed and the events were processed), against its peer measured in the
+viewers refreshed and the events were processed; the key-frame view's key frame, frame
+0, is drawn in the same first pass, under its sketch), against its peer measured in the
 same run: the time until the whole shot is rendered, which is when the viewer showed a
 frame before frames were evaluated first. Three edits, the animator's three: changing
 ``timeline.transition``'s c; moving the tip of a stroke of the key sketch at frame 32
@@ -121,6 +122,7 @@ def run_editor_bench(repeats: int = 3) -> dict:
         "info": {
             "graph": "graphs/wind_demo.hgraph",
             "viewed_frame": VIEWED_FRAME,
+            "drawn_first": "the viewed frame and the key-frame view's key frame (frame 0)",
             "edits": {
                 "change_c": "timeline.transition c times 0.5, 0.6, ... per repeat",
                 "edit_sketch": f"the tip of a stroke of {EDITED_SKETCH} (key frame 32) 4 px further right per repeat",

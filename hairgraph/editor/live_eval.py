@@ -39,6 +39,8 @@ class LiveEvaluation(QObject):
         super().__init__(parent)
         self.doc = doc
         self.frame_viewer = frame_viewer
+        # () -> shot frames other viewers show, evaluated first with the frame viewer's
+        self.also_shown = None
         self.auto_eval = auto_eval
         self.outputs: dict[str, dict] = {}
         self.states: dict[str, tuple] = {}  # node id -> (state, text, reason)
@@ -176,11 +178,17 @@ class LiveEvaluation(QObject):
 
     # frames first ---------------------------------------------------------------------
     def viewed_frames(self) -> tuple[int, ...] | None:
-        """The frame in the frame viewer, to evaluate (and show) before the rest of the
-        shot; None when no node works per frame (there is nothing to put first)."""
+        """The frame in the frame viewer and those other viewers show (``also_shown``:
+        the key-frame view's key frame, whose render lies under the sketch), to evaluate
+        (and show) before the rest of the shot; None when no node works per frame (there
+        is nothing to put first)."""
         if not any(n.type.frame_aware for n in self.graph.nodes.values()):
             return None
-        return (int(self.frame_viewer.slider.value()),)
+        frames = {int(self.frame_viewer.slider.value())}
+        last = int(self.frame_viewer.slider.maximum())
+        if self.also_shown is not None:
+            frames.update(int(t) for t in self.also_shown() if 0 <= int(t) <= last)
+        return tuple(sorted(frames))
 
     def _on_viewed_frame(self, t: int):
         if self.worker.busy() and not self.frame_viewer.has_frame(t):

@@ -734,6 +734,7 @@ class KeyFrameViewer(QWidget):
         self.match = None
         self.deformed = None
         self.frames_source, self.frames = None, None
+        self._drawn: tuple | None = None  # what the plot shows (``_unchanged``)
         # Labels keep their screen size: a zoom or a resize moves them apart again, once
         # the view has settled (one timer for a burst of range changes).
         self._relabel = QTimer(self, singleShot=True, interval=0)
@@ -759,6 +760,14 @@ class KeyFrameViewer(QWidget):
         self.key.blockSignals(False)
         self.redraw()
 
+    def shown_frames(self) -> tuple[int, ...]:
+        """The shot frame of the key shown (the one rendered under its sketch), or ()."""
+        m = self.key.currentIndex()
+        if not self.sketches or not 0 <= m < len(self.sketches):
+            return ()
+        t = getattr(self.sketches[m], "frame", None)
+        return (int(t),) if isinstance(t, (int, np.integer)) else ()
+
     def image_size(self, sk) -> tuple[int, int] | None:
         cam = getattr(sk, "camera", None)
         try:
@@ -778,20 +787,48 @@ class KeyFrameViewer(QWidget):
             return None
         return img if img.ndim == 3 and img.shape[-1] in (3, 4) else None
 
+    def _unchanged(self, drawn: tuple) -> bool:
+        """Whether ``drawn`` (the key, the values and the image a redraw would show) is
+        what is on screen: an edit downstream of the key frames (the transition's c) then
+        costs no redraw (rebuilding the plot items is most of an update's time on the GUI
+        thread). Values are compared by identity (the caches hand back the same objects,
+        and holding them keeps an id from being reused), the image by its pixels."""
+        last, self._drawn = self._drawn, drawn
+        if last is None or len(last) != len(drawn):
+            return False
+        for a, b in zip(last, drawn):
+            if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
+                same = isinstance(a, np.ndarray) and isinstance(b, np.ndarray) and a.shape == b.shape
+                if not (same and np.array_equal(a, b, equal_nan=a.dtype.kind == "f")):
+                    return False
+            elif isinstance(a, (int, str)) and isinstance(b, (int, str)):
+                if a != b:
+                    return False
+            elif a is not b:
+                return False
+        return True
+
     def redraw(self):
+        m = self.key.currentIndex()
+        sk = self.sketches[m] if self.sketches and m >= 0 else None
+        img = self.key_image(sk) if sk is not None else None
+        d = self.deformed
+        # the deformed key pose by its numbers: the frame-first and whole passes hand over
+        # two DeformedUnits (one with only the keys its frames show) of the same key poses
+        pose = (d.points[m], d.key_offset[m]) if d is not None and 0 <= m < d.points.shape[0] else (None, None)
+        drawn = (m, sk, self.projection, self.match, *pose, self.frames_source, img)
+        if self._unchanged(drawn) and sk is not None:
+            return
         self.plot.clear()
         self.legend.clear()
         self.labels, self.leaders, self.image_item = [], None, None
-        m = self.key.currentIndex()
-        if not self.sketches or m < 0:
+        if sk is None:
             self.note.show()
             self.info.setText("")
             return
         self.note.hide()
-        sk = self.sketches[m]
         size = self.image_size(sk)
         cam = getattr(sk, "camera", None)
-        img = self.key_image(sk)
         if size is not None:
             w, h = size
             frame = pg.PlotDataItem([0, w, w, 0, 0], [0, 0, h, h, 0], pen=pg.mkPen("#6b7078", width=1))
@@ -865,6 +902,9 @@ class KeyFrameViewer(QWidget):
         projected through the key camera."""
         d = self.deformed
         if d is None or cam is None or m >= d.points.shape[0]:
+            return
+        if not np.isfinite(d.points[m]).all():  # a frame-first pass fits only the keys its frame shows
+            self.info.setText(self.info.text() + " · key pose (computing)")
             return
         ids = list(getattr(d, "lock_ids", ()) or ())
         first = True

@@ -183,6 +183,9 @@ class DeformedUnits:
     sequence: (M, K) int64, the database unit each lock's frames come from
     angle_offsets: (M, K, L) float64, the RBF correction (rad) applied at the key frame
     lock_ids: K lock ids
+
+    Units of an evaluation of some shot frames only hold the key frames those frames
+    show; another key's points, boundary and angle offsets are NaN (``fitted``).
     """
 
     key_frames: np.ndarray
@@ -197,6 +200,10 @@ class DeformedUnits:
     @property
     def n_keys(self) -> int:
         return int(self.points.shape[0])
+
+    def fitted(self, m: int) -> bool:
+        """Whether key ``m`` was made (not left out by a request for some frames)."""
+        return bool(np.isfinite(self.points[m]).all())
 
 
 def wrap_angle(a):

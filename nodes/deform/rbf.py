@@ -28,6 +28,7 @@ from hairgraph.types.sketch import DeformedUnits, MatchResult, Sketches, segment
 from ..common.arc_length import resample_equal_arc
 from ..common.colliders import keep_poses_outside, pose_clearance
 from ..common.digest import digest
+from ..common.key_spans import keys_shown
 from ._fit import HeadFrame, apply_segment_rotations, fit_to_stroke, segment_rotations
 from ._rbf import rbf_correction
 
@@ -207,13 +208,18 @@ def key_digest(shared: str, db: MotionDB, sketch, seq, frm, sketched, lead: int)
     )
 
 
-@node("deform.rbf", version=4, category="Deform")
+@node("deform.rbf", version=4, category="Deform", frame_aware=True)
 class DeformRBF:
     """Paper Eq. 3: bend each key frame's matched unit onto its sketch, lengths kept, hair
     outside the head.
 
     Output DeformedUnits arrays: points (M, F, K, L+1, 3) float64, boundary
     (M, F, K, L+1, 2, 3) float64, head_pose (M, F, 4, 4) float64, angle_offsets (M, K, L).
+    An evaluation of some shot frames only (the editor's viewed frame, ``run --frames``)
+    fits just the key frames those frames are made from (``common.key_spans``, the
+    transition's rule), bit for bit as in the whole shot; the other keys' points,
+    boundary and angle offsets are NaN (their head poses and offsets, which come from the
+    matches, are whole).
     """
 
     db = In(MotionDB, doc="the motion database")
@@ -239,15 +245,17 @@ class DeformRBF:
         # Each key frame is a piece of its own, kept by the digest of what it is made of:
         # an edit of one sketch fits that key frame again, and the others are reused.
         shared = digest(db.colliders, db.clearance, float(r), float(smoothing), prefix=b"deform-shared|")
+        # a request for some shot frames needs only the key frames they are made from
+        wanted = np.ones(M, bool) if ctx.frames is None else keys_shown(sketches.frames, ctx.frames)
         keys, digests, pieces = [], [], {}
         for m, sk in enumerate(sketches.sketches):
             lead = int(sk.lock_index[0])
             keys.append((sk, matches.sequence[m], matches.frame[m], matches.sketched[m], lead))
             digests.append(key_digest(shared, db, *keys[-1]))
-            piece = ctx.lookup_piece(digests[-1])
+            piece = ctx.lookup_piece(digests[-1]) if wanted[m] else None
             if piece is not None:
                 pieces[m] = piece
-        todo = [m for m in range(M) if m not in pieces]
+        todo = [m for m in range(M) if wanted[m] and m not in pieces]
         if todo:
             ctx.progress(len(pieces) / M, f"fitting {len(todo)} key frame{'s' * (len(todo) > 1)}")
             for m, (points, boundary, offsets, trouble) in zip(
@@ -256,11 +264,13 @@ class DeformRBF:
                 pieces[m] = {"points": points, "boundary": boundary, "offsets": offsets, "trouble": trouble}
                 ctx.store_piece(digests[m], pieces[m])
         for m, sk in enumerate(sketches.sketches):
-            piece, lead = pieces[m], keys[m][4]
+            head[m] = db.head_pose[matches.sequence[m, keys[m][4]]]
+            if m not in pieces:  # a key frame no requested frame shows: not made
+                pts[m], bnd[m], offs[m] = np.nan, np.nan, np.nan
+                continue
+            piece = pieces[m]
             pts[m], bnd[m], offs[m] = piece["points"], piece["boundary"], piece["offsets"]
-            trouble = piece["trouble"]
-            head[m] = db.head_pose[matches.sequence[m, lead]]
-            for k, why in trouble:
+            for k, why in piece["trouble"]:
                 ctx.warn(f"key frame {sk.frame}, lock {db.lock_ids[k]!r}: {why}")
         ctx.progress(1.0)
         return {

@@ -27,6 +27,7 @@ from hairgraph.types import Animation, CameraTrack, HairModel
 from hairgraph.types.sketch import DeformedUnits
 
 from ..common.colliders import keep_poses_outside, pose_clearance
+from ..common.key_spans import surrounding_keys
 from ._blend import blend_frames, blend_head, blend_poses, transition_s
 
 
@@ -36,17 +37,12 @@ def shot_weights(key_frames: np.ndarray, n_frames: int, cs: list[float]) -> tupl
     returns: a (T,) int64, b (T,) int64, w (T,) float64 (b == a and w == 0 outside keys)
     """
     t = np.arange(n_frames)
-    M = len(key_frames)
-    i = np.clip(np.searchsorted(key_frames, t, side="right") - 1, 0, M - 1)
-    a = i.copy()
-    b = np.minimum(i + 1, M - 1)
+    a, b, inside = surrounding_keys(key_frames, t)  # the rule deform.rbf's key frames follow too
     w = np.zeros(n_frames)
-    inside = (t >= key_frames[0]) & (t < key_frames[-1]) & (b > a)
-    for j in range(M - 1):
+    for j in range(len(key_frames) - 1):
         sel = inside & (a == j)
         tau = (t[sel] - key_frames[j]) / float(key_frames[j + 1] - key_frames[j])
         w[sel] = transition_s(tau, cs[j])
-    b = np.where(inside, b, a)
     return a, b, w
 
 

@@ -1,7 +1,8 @@
-"""The editor evaluates the frame in the viewer first: after an edit the viewed frame is
-drawn and shown before the rest of the shot is rendered in the background, a newer edit
-drops the rest of an older job, and scrubbing to a frame not drawn yet shows that it is
-being rendered (never another frame's image)."""
+"""The editor evaluates the frame in the viewer first: after an edit the viewed frame (and
+the key frame under the sketch in the key-frame view) is drawn and shown before the rest
+of the shot is rendered in the background, a newer edit drops the rest of an older job,
+and scrubbing to a frame not drawn yet shows that it is being rendered (never another
+frame's image)."""
 
 from __future__ import annotations
 
@@ -31,13 +32,27 @@ def test_the_viewed_frame_is_shown_before_the_others(make_window, qtbot):
     with qtbot.waitSignal(w.frames_shown, timeout=600_000):
         w.evaluate_now()
     ((frames, partial),) = shown
-    assert frames == (30,)
-    assert partial.rendered().tolist() == [30]  # nothing else drawn yet
+    # the frame viewer's frame and the key frame under the sketch in the key-frame view
+    key = w.keyframe_viewer.shown_frames()
+    assert len(key) == 1 and frames == tuple(sorted({30, *key}))
+    assert partial.rendered().tolist() == list(frames)  # nothing else drawn yet
     assert w.frame_viewer.has_frame(30) and w.frame_viewer.image.image is not None
     assert w.wait_for_evaluation(600) == "ok"
     whole = w.outputs["toon"]["frames"]
     assert whole.rendered().tolist() == list(range(whole.n_frames))
     np.testing.assert_array_equal(whole.frame(30), partial.frame(30))
+
+
+def test_a_hidden_key_frame_view_puts_only_the_viewed_frame_first(make_window, qtbot):
+    w = make_window(auto_eval=False)
+    _small_wind_demo(w)
+    w.evaluate_now()
+    assert w.wait_for_evaluation(600) == "ok"
+    w.frame_viewer.slider.setValue(30)
+    assert w.keyframe_viewer.shown_frames() and 30 not in w.keyframe_viewer.shown_frames()
+    assert w.live.viewed_frames() == tuple(sorted({30, *w.keyframe_viewer.shown_frames()}))
+    w.d_key.hide()
+    assert w.live.viewed_frames() == (30,)
 
 
 def test_a_newer_edit_drops_the_rest_of_the_older_job(make_window, qtbot):

@@ -162,3 +162,53 @@ def test_no_qt_warnings_opening_showing_and_evaluating_a_shipped_graph(make_wind
         qInstallMessageHandler(before)
         install_qt_message_filter()  # the windows' teardown still runs offscreen
     assert messages == []
+
+
+def test_key_frame_view_says_a_key_pose_is_not_fitted_yet(make_window, qtbot):
+    """A frame-first pass fits only the key frames the viewed frame shows: the others'
+    poses are NaN until the background pass and are never drawn as lines."""
+    from hairgraph.types.sketch import DeformedUnits
+
+    w = make_window(auto_eval=False)
+    kv = w.keyframe_viewer
+    sketches, _ = _key_data()
+    F, K, P = 2, len(sketches.lock_ids), 5
+    points = np.zeros((1, F, K, P, 3))
+    points[..., 1] = np.linspace(0.0, 0.05, P)  # straight down the view, in front of the camera
+    units = DeformedUnits(
+        key_frames=np.array([3]),
+        points=np.full_like(points, np.nan),
+        boundary=np.full((1, F, K, P, 2, 3), np.nan),
+        head_pose=np.tile(np.eye(4), (1, F, 1, 1)),
+        key_offset=np.zeros((1, K), np.int64),
+        sequence=np.zeros((1, K), np.int64),
+        angle_offsets=np.full((1, K, P - 1), np.nan),
+        lock_ids=sketches.lock_ids,
+    )
+    outputs = {"sketches": {"sketches": sketches}, "deform": {"units": units}}
+    kv.set_data(outputs, ["sketches", "deform"], None)
+    assert not units.fitted(0) and "key pose (computing)" in kv.info.text()
+    assert "deformed key pose" not in [label.text for _, label in kv.legend.items]
+
+    fitted = DeformedUnits(**{**units.__dict__, "points": points, "boundary": np.repeat(points[..., None, :], 2, -2)})
+    kv.set_data({**outputs, "deform": {"units": fitted}}, ["sketches", "deform"], None)
+    assert fitted.fitted(0) and "computing" not in kv.info.text()
+    assert "deformed key pose" in [label.text for _, label in kv.legend.items]
+
+
+def test_key_frame_view_is_redrawn_only_when_what_it_shows_changes(make_window, qtbot):
+    w = make_window(auto_eval=False)
+    kv = w.keyframe_viewer
+    sketches, frames = _key_data()
+    kv.set_data({"sketches": {"sketches": sketches}, "toon": {"frames": frames}}, ["sketches", "toon"], None)
+    item = kv.image_item
+    assert item is not None
+    # another render of the shot (a new c) whose key frame looks the same: nothing redrawn
+    again = Frames(images=frames.images.copy(), frame_image=frames.frame_image.copy())
+    kv.set_data({"sketches": {"sketches": sketches}, "toon": {"frames": again}}, ["sketches", "toon"], None)
+    assert kv.image_item is item
+    # a key frame that looks different is drawn again, with its new pixels
+    changed = Frames(images=frames.images.copy(), frame_image=frames.frame_image.copy())
+    changed.images[1] = (200, 10, 30)
+    kv.set_data({"sketches": {"sketches": sketches}, "toon": {"frames": changed}}, ["sketches", "toon"], None)
+    assert kv.image_item is not item and np.array_equal(kv.image_item.image, changed.frame(3))
