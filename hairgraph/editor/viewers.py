@@ -846,23 +846,20 @@ class KeyFrameViewer(QWidget):
         lock_ids = tuple(getattr(sk, "lock_ids", ()))
         self._draw_matched(m, sk, lock_ids)
         self._draw_deformed(m, sk, cam, lock_ids)
-        anchors = []
+        anchors, strokes = [], []
         for j, raw in enumerate(getattr(sk, "raw", ()) or ()):
             pts = np.asarray(raw, float)
             if pts.ndim != 2 or not len(pts):
                 continue
-            self.plot.plot(
-                pts[:, 0],
-                pts[:, 1],
-                pen=pg.mkPen(self.SKETCH, width=2.0),
-                symbol="o",
-                symbolSize=5,
-                symbolPen=None,
-                symbolBrush=self.SKETCH,
-                name="sketch" if j == 0 else None,
-            )
+            strokes.append(pts[:, :2])
             # labelled at the tip: roots crowd together along the hairline, tips spread out
             anchors.append((str(lock_ids[j]) if j < len(lock_ids) else "", (float(pts[-1, 0]), float(pts[-1, 1]))))
+        if strokes:
+            self._plot_lines(strokes, pg.mkPen(self.SKETCH, width=2.0), "sketch")
+            dots = np.concatenate(strokes)
+            self.plot.addItem(
+                pg.ScatterPlotItem(dots[:, 0], dots[:, 1], size=5, pen=None, brush=pg.mkBrush(self.SKETCH))
+            )
         font = QFont()
         font.setPointSizeF(9.5)
         font.setBold(True)
@@ -880,22 +877,29 @@ class KeyFrameViewer(QWidget):
             self.view.autoRange(padding=0.05)
         self._relabel.start()
 
+    def _plot_lines(self, lines: list, pen, name: str) -> None:
+        """Polylines ((n, 2) float pixels each) as one plot item, broken by NaN rows: a
+        key's locks in one item, not one item per lock (building items is what a redraw
+        spends its time on)."""
+        gap = np.full((1, 2), np.nan)
+        xy = np.concatenate([part for line in lines for part in (np.asarray(line, float), gap)][:-1])
+        self.plot.plot(xy[:, 0], xy[:, 1], pen=pen, connect="finite", name=name)
+
     def _draw_matched(self, m, sk, lock_ids):
         """The database strand each sketched lock matched, as match.project saw it."""
         pr, mt = self.projection, self.match
         if pr is None or mt is None or m >= pr.uv.shape[0] or m >= mt.sequence.shape[0]:
             return
         ids = list(getattr(pr, "lock_ids", ()) or ())
-        first = True
+        lines = []
         for k in range(pr.uv.shape[3]):
             if ids and ids[k] not in lock_ids:
                 continue
             s_, f_ = int(mt.sequence[m, k]), int(mt.frame[m, k])
             if 0 <= s_ < pr.uv.shape[1] and 0 <= f_ < pr.uv.shape[2]:
-                line = np.asarray(pr.uv[m, s_, f_, k], float)
-                pen = pg.mkPen(self.MATCHED, width=1.4, style=Qt.DashLine)
-                self.plot.plot(line[:, 0], line[:, 1], pen=pen, name="matched unit" if first else None)
-                first = False
+                lines.append(pr.uv[m, s_, f_, k])
+        if lines:
+            self._plot_lines(lines, pg.mkPen(self.MATCHED, width=1.4, style=Qt.DashLine), "matched unit")
 
     def _draw_deformed(self, m, sk, cam, lock_ids):
         """The deformed key pose of each sketched lock (the unit frame shown at the key),
@@ -907,17 +911,17 @@ class KeyFrameViewer(QWidget):
             self.info.setText(self.info.text() + " · key pose (computing)")
             return
         ids = list(getattr(d, "lock_ids", ()) or ())
-        first = True
+        lines = []
         for k in range(d.points.shape[2]):
             if ids and ids[k] not in lock_ids:
                 continue
             f = int(np.clip(d.key_offset[m, k], 0, d.points.shape[1] - 1))
             uv, _depth = cam.project(np.asarray(d.points[m, f, k], float), min_depth=1e-4)
+            lines.append(uv)
+        if lines:
             # wider than the stroke drawn over it: the pose lands on the sketch, and shows
             # as a rim around it where it does and beside it where it does not
-            pen = pg.mkPen(self.DEFORMED, width=5.0)
-            self.plot.plot(uv[:, 0], uv[:, 1], pen=pen, name="deformed key pose" if first else None)
-            first = False
+            self._plot_lines(lines, pg.mkPen(self.DEFORMED, width=5.0), "deformed key pose")
 
     def place_labels(self):
         """Put the lock ids beside their stroke tips without overlaps, in screen pixels
