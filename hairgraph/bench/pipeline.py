@@ -13,6 +13,7 @@ animation in 5 minutes.
 
 from __future__ import annotations
 
+import os
 import statistics
 import tempfile
 import time
@@ -149,15 +150,17 @@ def bench_graph(repeats: int) -> tuple[dict, dict, dict]:
     if not path.exists():
         raise RuntimeError(f"{path} is not here: the pipeline benchmark runs in a checkout of hairgraph")
     colds, recache, rechange, part_runs, renders, part_renders = [], [], [], [], [], []
+    cold_cpu, change_cpu, change_nodes = [], [], {}
     recomputed = []
     frames = None
     out = tempfile.TemporaryDirectory(prefix="hairgraph-bench-")
     for _ in range(repeats):
         g = hairgraph.load(path)
         ev = Evaluator(g, out_dir=out.name)  # memory cache only: a cold start, with rendering and video
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         r = ev.evaluate()
         colds.append(time.perf_counter() - t0)
+        cold_cpu.append(time.process_time() - c0)
         if r.errors:
             raise RuntimeError(f"wind_demo failed: {r.errors}")
         renders.append(_render_seconds(g, r))
@@ -166,10 +169,13 @@ def bench_graph(repeats: int) -> tuple[dict, dict, dict]:
         ev.evaluate()
         recache.append(time.perf_counter() - t0)
         g.set("transition.c", float(g.get("transition.c")) * 0.5)
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         r = ev.evaluate()
         rechange.append(time.perf_counter() - t0)
+        change_cpu.append(time.process_time() - c0)
         recomputed = sorted(nid for nid, st in r.stats.items() if st.cached is None)
+        for nid in recomputed:
+            change_nodes.setdefault(nid, []).append(r.stats[nid].seconds)
 
         g = hairgraph.load(path)
         ev = Evaluator(g, out_dir=out.name)  # cold again: nothing of the whole run to reuse
@@ -203,11 +209,25 @@ def bench_graph(repeats: int) -> tuple[dict, dict, dict]:
         "wind_demo_cold/wind_demo_rerun_cached": cold / max(cache, 1e-9),
         "render_frames_10_19/render_all_frames": part_render / render,  # the bound: <= 0.25
     }
+    cores = os.cpu_count() or 1
     info = {
         "recomputed_after_changing_c": recomputed,
+        # where a re-run after changing c goes: the per-frame work is CPU-bound (the GL
+        # rasteriser here is Mesa's llvmpipe), so on these cores the wall-clock ratio
+        # cannot fall below the ratio of CPU seconds
+        "changed_c_node_seconds": {
+            nid: round(med(v), 4) for nid, v in sorted(change_nodes.items(), key=lambda kv: -med(kv[1]))
+        },
+        "cpu_seconds": {
+            "cold": round(med(cold_cpu), 3),
+            "changed_c": round(med(change_cpu), 3),
+            "changed_c/cold": round(med(change_cpu) / med(cold_cpu), 4),
+            "changed_c_floor_on_these_cores": round(med(change_cpu) / cores, 3),
+            "cores": cores,
+        },
         "frames": frames,
         "cold_run_cache_bytes_written": cache_bytes,  # the bound: <= 100 MB
-        "render_nodes": "the frame-aware nodes: timeline.transition, render.thickness, render.toon and the exports",
+        "render_nodes": "the per-frame nodes: timeline.transition, render.thickness, render.toon and the exports",
     }
     return results, ratios, info
 
