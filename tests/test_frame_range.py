@@ -124,7 +124,9 @@ def test_frames_past_the_shot_are_one_clear_line(run_cli, tmp_path):
     assert res.returncode == 2 and "--frames" in res.stderr
 
 
-def test_a_frame_request_makes_only_the_poses_its_frames_show():
+def test_a_frame_request_makes_only_the_poses_and_key_frames_its_frames_show():
+    from hairgraph_nodes.common.key_spans import keys_shown
+
     g = _small_wind_demo()
     ev = Evaluator(g)
     part = ev.evaluate(["toon.frames"], frames=[31])
@@ -135,6 +137,12 @@ def test_a_frame_request_makes_only_the_poses_its_frames_show():
     # paints the scalp where the roots are in frame 0 (its input_frames); nothing else
     assert made.tolist() == [0, 30, 31]
     assert part.stats["transition"].cached is None
+    units = part.outputs["deform"]["units"]
+    fitted = [m for m in range(units.n_keys) if units.fitted(m)]
+    # frames 0, 30 and 31 lie on or after the first key, before the second
+    assert fitted == np.flatnonzero(keys_shown(units.key_frames, made)).tolist() == [0, 1]
+    assert part.stats["deform"].pieces == {"reused": 0, "computed": 2}
+
     whole = ev.evaluate(["toon.frames"])
     shot = whole.outputs["transition"]["animation"]
     assert np.isfinite(shot.points).all()
@@ -143,21 +151,6 @@ def test_a_frame_request_makes_only_the_poses_its_frames_show():
         np.testing.assert_array_equal(poses.boundary[t], shot.boundary[t])
         np.testing.assert_array_equal(poses.head_pose[t], shot.head_pose[t])
     np.testing.assert_array_equal(part.values[("toon", "frames")].frame(31), whole.values[("toon", "frames")].frame(31))
-
-
-def test_a_frame_request_fits_only_the_key_frames_its_frames_show():
-    from hairgraph_nodes.common.key_spans import keys_shown
-
-    g = _small_wind_demo()
-    ev = Evaluator(g)
-    part = ev.evaluate(["toon.frames"], frames=[31])
-    assert part.ok, part.errors
-    units = part.outputs["deform"]["units"]
-    fitted = [m for m in range(units.n_keys) if units.fitted(m)]
-    # frames 0 (the scalp), 30 and 31 lie on or after the first key, before the second
-    assert fitted == np.flatnonzero(keys_shown(units.key_frames, [0, 30, 31])).tolist() == [0, 1]
-    assert part.stats["deform"].pieces == {"reused": 0, "computed": 2}
-    whole = ev.evaluate(["toon.frames"])
     assert whole.stats["deform"].pieces == {"reused": 2, "computed": units.n_keys - 2}
     all_units = whole.outputs["deform"]["units"]
     assert np.isfinite(all_units.points).all()

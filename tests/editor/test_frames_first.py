@@ -41,17 +41,7 @@ def test_the_viewed_frame_is_shown_before_the_others(make_window, qtbot):
     whole = w.outputs["toon"]["frames"]
     assert whole.rendered().tolist() == list(range(whole.n_frames))
     np.testing.assert_array_equal(whole.frame(30), partial.frame(30))
-
-
-def test_a_hidden_key_frame_view_puts_only_the_viewed_frame_first(make_window, qtbot):
-    w = make_window(auto_eval=False)
-    _small_wind_demo(w)
-    w.evaluate_now()
-    assert w.wait_for_evaluation(600) == "ok"
-    w.frame_viewer.slider.setValue(30)
-    assert w.keyframe_viewer.shown_frames() and 30 not in w.keyframe_viewer.shown_frames()
-    assert w.live.viewed_frames() == tuple(sorted({30, *w.keyframe_viewer.shown_frames()}))
-    w.d_key.hide()
+    w.d_key.hide()  # a hidden key-frame view puts nothing of its own first
     assert w.live.viewed_frames() == (30,)
 
 
