@@ -634,7 +634,12 @@ def _is_frames(v) -> bool:
 
 def _is_deformed(v) -> bool:
     pts, off = getattr(v, "points", None), getattr(v, "key_offset", None)
-    return isinstance(pts, np.ndarray) and pts.ndim == 5 and isinstance(off, np.ndarray)
+    return (
+        isinstance(pts, np.ndarray)
+        and pts.ndim == 5
+        and isinstance(off, np.ndarray)
+        and callable(getattr(v, "fitted", None))
+    )
 
 
 def image_rect(cam_size: tuple[int, int], image_shape) -> tuple[float, float, float, float]:
@@ -907,7 +912,7 @@ class KeyFrameViewer(QWidget):
         d = self.deformed
         if d is None or cam is None or m >= d.points.shape[0]:
             return
-        if not np.isfinite(d.points[m]).all():  # a frame-first pass fits only the keys its frame shows
+        if not d.fitted(m):  # a frame-first pass fits only the keys its frames show
             self.info.setText(self.info.text() + " · key pose (computing)")
             return
         ids = list(getattr(d, "lock_ids", ()) or ())
