@@ -300,8 +300,16 @@ class Evaluator:
             frames = need[nid]
             nt = g.nodes[nid].type
             if frames is not None and nt.input_frames is not None:
-                shown = nt.input_frames(nt.instantiate(), dict(g.nodes[nid].params), tuple(sorted(frames)))
-                frames = None if shown is None else {int(t) for t in shown if int(t) >= 0}
+                try:
+                    shown = nt.input_frames(nt.instantiate(), dict(g.nodes[nid].params), tuple(sorted(frames)))
+                    frames = None if shown is None else {int(t) for t in shown if int(t) >= 0}
+                except Exception as e:  # a node pack's bug: slower (its inputs whole), never wrong
+                    self._emit(
+                        "node_warning",
+                        node=nid,
+                        message=f"input_frames failed ({type(e).__name__}: {e}); its inputs are made for the whole shot",
+                    )
+                    frames = None
             for e in g.input_edges(nid):
                 if e.src not in need:
                     need[e.src] = None if frames is None else set(frames)
