@@ -265,7 +265,8 @@ class NodeType:
     # A node that shows other frames of its input than it makes (a hold, a time warp):
     # ``input_frames(params, frames) -> iterable of frames``, the shot frames its inputs
     # must hold for it to make ``frames`` (as Gaffer's TimeWarp changes the context its
-    # inputs are computed in); None: the same frames.
+    # inputs are computed in); None: the same frames. One that raises is a warning, and
+    # its inputs are made for the whole shot.
     input_frames: Callable[..., Any] | None = None
     # {from_type_version: fn(params) -> params}: how older saved params are upgraded.
     migrations: dict[int, Callable[[dict], dict]] = field(default_factory=dict)
