@@ -13,6 +13,7 @@ import argparse
 import json
 import os
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -50,10 +51,15 @@ class ProgressPrinter:
         self.tty = hasattr(self.stream, "isatty") and self.stream.isatty()
         self.quiet = quiet
         self._last: dict[str, float] = {}
+        self._lock = threading.Lock()  # nodes computing at once report from their threads
 
     def __call__(self, event: str, info: dict) -> None:
         if self.quiet:
             return
+        with self._lock:
+            self._report(event, info)
+
+    def _report(self, event: str, info: dict) -> None:
         nid = info.get("node")
         if event == "node_progress":
             f = info["fraction"]
@@ -154,7 +160,9 @@ def cmd_run(args) -> int:
         executor = DaskExecutor(address=args.scheduler, n_workers=args.workers)
         if not args.quiet:
             sys.stderr.write(f"hairgraph: running chunks on {executor.describe()}\n")
-    ev = Evaluator(g, disk=disk, out_dir=out, executor=executor)
+    if args.node_threads is not None and args.node_threads < 1:
+        raise InputError("--node-threads must be at least 1")
+    ev = Evaluator(g, disk=disk, out_dir=out, executor=executor, node_threads=args.node_threads)
     ev.subscribe(ProgressPrinter(quiet=args.quiet))
     t0 = time.perf_counter()
     try:
@@ -390,6 +398,13 @@ def build_parser() -> argparse.ArgumentParser:
     s = r.add_mutually_exclusive_group()
     s.add_argument("--scheduler", metavar="ADDRESS", help="run chunks of work on this Dask scheduler (tcp://host:8786)")
     s.add_argument("--workers", type=int, metavar="N", help="run chunks of work on a local Dask cluster of N workers")
+    r.add_argument(
+        "--node-threads",
+        type=int,
+        metavar="N",
+        default=None,
+        help="nodes computed at once, independent branches side by side (default: $HAIRGRAPH_NODE_THREADS or 2)",
+    )
     r.add_argument("--json", action="store_true", help="print the report as JSON on stdout")
     r.add_argument("--quiet", action="store_true", help="no progress on stderr")
     r.set_defaults(fn=cmd_run)

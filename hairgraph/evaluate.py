@@ -24,6 +24,7 @@ pieces are what the disk holds.
 from __future__ import annotations
 
 import hashlib
+import heapq
 import json
 import os
 import threading
@@ -45,6 +46,26 @@ if TYPE_CHECKING:  # the evaluator reads a graph through its methods; graph.py i
     from .graph import Graph
 
 KEY_SCHEME = "hgkey1"
+
+
+NODE_THREADS_ENV = "HAIRGRAPH_NODE_THREADS"
+
+
+def default_node_threads() -> int:
+    """Nodes computed at once: $HAIRGRAPH_NODE_THREADS, else 2 (1 on one core). Two,
+    not one per core: the nodes that take the time (drawings, the simulation, the
+    encoders) each run on every core already; a second node fills the gaps of the
+    first (its Python, its waits on the disk) and overlaps independent exports."""
+    raw = os.environ.get(NODE_THREADS_ENV, "").strip()
+    if raw:
+        try:
+            n = int(raw)
+        except ValueError:
+            raise GraphError(f"${NODE_THREADS_ENV} must be a whole number, not {raw!r}") from None
+        if n < 1:
+            raise GraphError(f"${NODE_THREADS_ENV} must be at least 1, not {n}")
+        return n
+    return min(2, os.cpu_count() or 1)
 
 
 class NodeStatus(StrEnum):
@@ -157,6 +178,7 @@ class Evaluator:
         out_dir: str | Path | None = None,
         base_dir: str | Path | None = None,
         executor=None,
+        node_threads: int | None = None,
     ):
         self.graph = graph
         self.memory = memory if memory is not None else MemoryCache()
@@ -180,6 +202,8 @@ class Evaluator:
         # (node, input) -> value for inputs fed from outside (a subgraph preset's
         # exposed inputs); only used by evaluators that have no shared cache.
         self.feeds: dict[tuple[str, str], Any] = {}
+        # how many nodes compute at once (see _run_concurrently); 1: one after another
+        self.node_threads = default_node_threads() if node_threads is None else max(1, int(node_threads))
 
     # wiring ----------------------------------------------------------------------------
     @property
@@ -342,55 +366,42 @@ class Evaluator:
         outputs: dict[str, dict[str, Any]] = {}
         stats: dict[str, NodeStats] = {}
         errors: dict[str, str] = {}
+        # The walk: upstream from the targets until a cached value, in post-order, so
+        # that the nodes to compute come out in an order that computes each after its
+        # inputs. Nothing is computed yet: the walk only looks things up.
+        order: list[str] = []  # every node met, in the walk's order (the report's order)
+        plan: dict[str, str] = {}  # node -> its key, the nodes to compute, in order
         stack = [nid for nid, _ in reversed(wanted)]
         expanded: set[str] = set()
         while stack:
             nid = stack[-1]
-            if nid in outputs or nid in errors:
+            if nid in outputs or nid in plan:
                 stack.pop()
                 continue
-            n = g.nodes[nid]
             key = self._frame_key(nid)
             if nid not in expanded:
                 hit = self._lookup(nid, key)
                 if hit is not None:
                     outputs[nid], stats[nid] = hit
+                    order.append(nid)
                     stack.pop()
                     continue
                 expanded.add(nid)
-                ups = [e.src for e in g.input_edges(nid) if e.src not in outputs and e.src not in errors]
+                ups = [e.src for e in g.input_edges(nid) if e.src not in outputs and e.src not in plan]
                 if ups:
                     stack.extend(ups)
                     continue
             stack.pop()
-            failed_up = sorted({e.src for e in g.input_edges(nid) if e.src in errors})
-            missing = [
-                p
-                for p, s in n.type.inputs.items()
-                if not s.optional and g.input_edge(nid, p) is None and (nid, p) not in self.feeds
-            ]
-            st = NodeStats(nid, n.type_id)
-            if failed_up:
-                st.error = f"not computed: upstream node {failed_up[0]!r} failed"
-                st.status = NodeStatus.BLOCKED
-            elif missing:
-                st.error = f"required input {missing[0]!r} is not connected"
-                st.status = NodeStatus.INCOMPLETE
-            if st.error:
-                errors[nid] = st.error
-                stats[nid] = st
-                self._emit("node_failed", node=nid, stats=st)
-                continue
-            inputs = {}
-            for p in n.type.inputs:
-                e = g.input_edge(nid, p)
-                inputs[p] = outputs[e.src][e.src_port] if e is not None else self.feeds.get((nid, p))
-            outputs_or_none = self._compute(nid, key, inputs, st)
-            stats[nid] = st
-            if outputs_or_none is None:
-                errors[nid] = st.error
-            else:
-                outputs[nid] = outputs_or_none
+            plan[nid] = key
+            order.append(nid)
+
+        self._preload(plan)
+        if self.node_threads > 1 and len(plan) > 1:
+            self._run_concurrently(plan, outputs, stats, errors)
+        else:
+            for nid, key in plan.items():
+                self._run_planned(nid, key, outputs, stats, errors)
+        stats = {nid: stats[nid] for nid in order}  # the same order however the computes overlapped
 
         values = {}
         for nid, port in wanted:
@@ -398,6 +409,142 @@ class Evaluator:
                 for p in [port] if port else list(g.nodes[nid].type.outputs):
                     values[(nid, p)] = outputs[nid][p]
         return EvalResult(values=values, stats=stats, errors=errors, outputs=outputs, frames=self._frames)
+
+    # running the plan ------------------------------------------------------------------
+    def _preload(self, plan: dict[str, str]) -> None:
+        """Import what the planned nodes declare (``NodeType.imports``) here, before any
+        of them computes; a module that does not import is left for its node's compute
+        to report."""
+        import importlib
+        import sys
+
+        g = self.graph
+        for name in dict.fromkeys(m for nid in plan for m in g.nodes[nid].type.imports):
+            if name not in sys.modules:
+                try:
+                    importlib.import_module(name)
+                except Exception:  # noqa: BLE001 - the compute's own import names the failure
+                    pass
+
+    def _inputs_or_refusal(self, nid: str, outputs: dict, stats: dict, errors: dict):
+        """The node's input values, or None after recording why it cannot run (a node
+        upstream failed, a required input is not connected)."""
+        g = self.graph
+        n = g.nodes[nid]
+        failed_up = sorted({e.src for e in g.input_edges(nid) if e.src in errors})
+        missing = [
+            p
+            for p, s in n.type.inputs.items()
+            if not s.optional and g.input_edge(nid, p) is None and (nid, p) not in self.feeds
+        ]
+        st = NodeStats(nid, n.type_id)
+        if failed_up:
+            st.error = f"not computed: upstream node {failed_up[0]!r} failed"
+            st.status = NodeStatus.BLOCKED
+        elif missing:
+            st.error = f"required input {missing[0]!r} is not connected"
+            st.status = NodeStatus.INCOMPLETE
+        if st.error:
+            errors[nid] = st.error
+            stats[nid] = st
+            self._emit("node_failed", node=nid, stats=st)
+            return None
+        inputs = {}
+        for p in n.type.inputs:
+            e = g.input_edge(nid, p)
+            inputs[p] = outputs[e.src][e.src_port] if e is not None else self.feeds.get((nid, p))
+        return inputs
+
+    def _run_planned(self, nid: str, key: str, outputs: dict, stats: dict, errors: dict) -> None:
+        inputs = self._inputs_or_refusal(nid, outputs, stats, errors)
+        if inputs is None:
+            return
+        st = NodeStats(nid, self.graph.nodes[nid].type_id)
+        self._keep(nid, st, self._compute(nid, key, inputs, st), outputs, stats, errors)
+
+    @staticmethod
+    def _keep(nid: str, st: NodeStats, result, outputs: dict, stats: dict, errors: dict) -> None:
+        stats[nid] = st
+        if result is None:
+            errors[nid] = st.error
+        else:
+            outputs[nid] = result
+
+    def _run_concurrently(self, plan: dict[str, str], outputs: dict, stats: dict, errors: dict) -> None:
+        """Compute the planned nodes, up to ``node_threads`` at a time, each as soon as
+        its inputs are made, as Gaffer and Houdini cook independent branches at once:
+        the exports of a shot encode while another branch still runs. Most nodes spend
+        their time in code that lets go of the GIL (numpy, the GL rasteriser, x264,
+        zlib), so the threads share the cores. Of the nodes ready at once, the one at
+        the head of the longest chain of nodes still to compute starts first (that chain
+        gates the run); a lone ready node with nothing running runs on this thread (a chain costs
+        no hand-offs). The outputs are those of one node at a time, bit for bit: the
+        inputs a node sees are finished values, whatever ran beside it.
+
+        A failure blocks only what depends on it, as one at a time; a cancellation or an
+        engine error waits for the nodes in flight, then is raised."""
+        from concurrent.futures import FIRST_COMPLETED, ThreadPoolExecutor, wait
+
+        g = self.graph
+        waiting = {nid: {e.src for e in g.input_edges(nid) if e.src in plan} for nid in plan}
+        dependents: dict[str, list[str]] = {nid: [] for nid in plan}
+        for nid, ups in waiting.items():
+            for u in ups:
+                dependents[u].append(nid)
+        chain = dict.fromkeys(plan, 1)  # the longest chain of planned nodes from each, itself included
+        for nid in reversed(plan):  # the plan is in dependency order: dependents come later
+            for d in dependents[nid]:
+                chain[nid] = max(chain[nid], chain[d] + 1)
+        rank = {nid: i for i, nid in enumerate(plan)}
+        ready = [(-chain[nid], rank[nid], nid) for nid in plan if not waiting[nid]]
+        heapq.heapify(ready)
+        running: dict = {}  # future -> (node, stats)
+        failure: BaseException | None = None
+
+        def release(nid: str) -> None:
+            for d in dependents[nid]:
+                waiting[d].discard(nid)
+                if not waiting[d]:
+                    heapq.heappush(ready, (-chain[d], rank[d], d))
+
+        pool = ThreadPoolExecutor(max_workers=self.node_threads, thread_name_prefix="hairgraph-node")
+        try:
+            while (ready and failure is None) or running:
+                while ready and failure is None and len(running) < self.node_threads:
+                    nid = heapq.heappop(ready)[2]
+                    inputs = self._inputs_or_refusal(nid, outputs, stats, errors)
+                    if inputs is None:
+                        release(nid)
+                        continue
+                    st = NodeStats(nid, g.nodes[nid].type_id)
+                    if not running and not ready:
+                        try:
+                            self._keep(nid, st, self._compute(nid, plan[nid], inputs, st), outputs, stats, errors)
+                        except BaseException as e:
+                            failure = e
+                            break
+                        release(nid)
+                        continue
+                    running[pool.submit(self._compute, nid, plan[nid], inputs, st)] = (nid, st)
+                if not running:
+                    continue
+                done, _ = wait(running, return_when=FIRST_COMPLETED)
+                for future in sorted(done, key=lambda f: rank[running[f][0]]):
+                    nid, st = running.pop(future)
+                    try:
+                        result = future.result()
+                    except BaseException as e:  # Cancelled, or an engine error: stop starting nodes
+                        if failure is None:
+                            failure = e
+                            if isinstance(e, Cancelled):
+                                self.cancel_event.set()  # the nodes in flight stop at their next check
+                        continue
+                    self._keep(nid, st, result, outputs, stats, errors)
+                    release(nid)
+        finally:
+            pool.shutdown(wait=True)
+        if failure is not None:
+            raise failure
 
     def _lookup(self, nid: str, key: str):
         n = self.graph.nodes[nid]

@@ -268,6 +268,11 @@ class NodeType:
     # inputs are computed in); None: the same frames. One that raises is a warning, and
     # its inputs are made for the whole shot.
     input_frames: Callable[..., Any] | None = None
+    # Modules the compute imports that must be imported with no other node computing:
+    # the evaluator imports them on its own thread before it starts any compute (pxr's
+    # libraries let go of the GIL while they hold the dynamic loader's lock as they load,
+    # so a node beside them that loads a library of its own never wakes up).
+    imports: tuple[str, ...] = ()
     # {from_type_version: fn(params) -> params}: how older saved params are upgraded.
     migrations: dict[int, Callable[[dict], dict]] = field(default_factory=dict)
     source: str = "builtin"
@@ -313,6 +318,7 @@ def node(
     category: str = "",
     side_effect: bool = False,
     frame_aware: bool = False,
+    imports: tuple[str, ...] = (),
     migrations: dict[int, Callable[[dict], dict]] | None = None,
 ):
     """Class decorator: read the class's ``In``/``Out``/``Param`` attributes into a
@@ -362,6 +368,7 @@ def node(
             input_frames=window,
             side_effect=side_effect,
             frame_aware=frame_aware,
+            imports=tuple(imports),
             migrations=dict(migrations or {}),
             source=cls.__module__,
         )

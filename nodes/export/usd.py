@@ -20,6 +20,8 @@ from hairgraph.types import Animation, HeadMesh
 from ..common.lock_frames import lock_frames
 from ._atomic import atomic_path
 
+USD_MODULES = ("pxr.Gf", "pxr.Sdf", "pxr.Usd", "pxr.UsdGeom", "pxr.Vt")  # what write_stage imports
+
 USD_SUFFIXES = (".usd", ".usda", ".usdc")
 
 
@@ -104,7 +106,8 @@ def write_stage(path, animation: Animation, head: HeadMesh | None, first_frame: 
         del stage
 
 
-@node("export.usd", version=1, category="Export", side_effect=True, frame_aware=True)
+# pxr is imported before the evaluation starts any compute (see NodeType.imports)
+@node("export.usd", version=1, category="Export", side_effect=True, frame_aware=True, imports=USD_MODULES)
 class ExportUsd:
     """Write the animated locks (and the head) as a USD file of time-sampled BasisCurves.
 

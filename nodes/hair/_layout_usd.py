@@ -35,6 +35,7 @@ from ..common.layouts import DEFAULT_THICKNESS, CurveSpec, drop_repeats, subdivi
 from ..mesh.load_head import UP_ROTATIONS
 
 USD_EXTENSIONS = (".usd", ".usda", ".usdc")
+USD_MODULES = ("pxr.Usd", "pxr.UsdGeom")  # what read_usd_curves imports
 SAMPLES_PER_SEGMENT = 8
 
 # Cubic bases as 4x4 matrices M: a segment's point at t is [t^3, t^2, t, 1] M [P0..P3],

@@ -31,7 +31,7 @@ from ..common.layouts import BUILTIN_LAYOUTS, LAYOUTS, LockSpec, head_note, lock
 from ..common.surface_queries import closest_points, smooth_normals_at
 from ._catmull_rom import arc_length_table, catmull_rom_dense, sample_at_fraction
 from ._layout_obj import read_obj_curves
-from ._layout_usd import USD_EXTENSIONS, read_usd_curves
+from ._layout_usd import USD_EXTENSIONS, USD_MODULES, read_usd_curves
 from ._retarget import retarget
 
 
@@ -215,7 +215,8 @@ def link_frames(points: np.ndarray, normals: np.ndarray, hint: np.ndarray) -> np
     return frames
 
 
-@node("hair.build_strands", version=3, category="Hair")
+# pxr (for a USD layout) is imported before the evaluation starts any compute (see NodeType.imports)
+@node("hair.build_strands", version=3, category="Hair", imports=USD_MODULES)
 class BuildStrands:
     """Build the sparse hair model: locks of L equal rigid links from a lock layout.
 
