@@ -49,6 +49,7 @@ KEY_SCHEME = "hgkey1"
 
 
 NODE_THREADS_ENV = "HAIRGRAPH_NODE_THREADS"
+BESIDE_AFTER_S = 0.002  # a node starts beside another once that one has run this long
 
 
 def default_node_threads() -> int:
@@ -396,7 +397,7 @@ class Evaluator:
             order.append(nid)
 
         self._preload(plan)
-        if self.node_threads > 1 and len(plan) > 1:
+        if self.node_threads > 1 and self._has_branches(plan):
             self._run_concurrently(plan, outputs, stats, errors)
         else:
             for nid, key in plan.items():
@@ -455,6 +456,25 @@ class Evaluator:
             inputs[p] = outputs[e.src][e.src_port] if e is not None else self.feeds.get((nid, p))
         return inputs
 
+    def _has_branches(self, plan: dict[str, str]) -> bool:
+        """Whether two planned nodes could ever be ready at once: some planned node feeds
+        two planned nodes, or two planned nodes have no planned input (a chain runs one
+        node at a time, without the scheduler's bookkeeping)."""
+        g = self.graph
+        roots = 0
+        fed: set[str] = set()
+        for nid in plan:
+            ups = {e.src for e in g.input_edges(nid) if e.src in plan}
+            if not ups:
+                roots += 1
+                if roots > 1:
+                    return True
+            for u in ups:
+                if u in fed:
+                    return True
+                fed.add(u)
+        return False
+
     def _run_planned(self, nid: str, key: str, outputs: dict, stats: dict, errors: dict) -> None:
         inputs = self._inputs_or_refusal(nid, outputs, stats, errors)
         if inputs is None:
@@ -477,13 +497,16 @@ class Evaluator:
         their time in code that lets go of the GIL (numpy, the GL rasteriser, x264,
         zlib), so the threads share the cores. Of the nodes ready at once, the one at
         the head of the longest chain of nodes still to compute starts first (that chain
-        gates the run); a lone ready node with nothing running runs on this thread (a chain costs
-        no hand-offs). The outputs are those of one node at a time, bit for bit: the
-        inputs a node sees are finished values, whatever ran beside it.
+        gates the run). This thread is one of the workers, and each worker takes the
+        next ready node itself: a node that makes one node ready goes straight on to it,
+        so a chain costs no hand-offs and a wide fan of small nodes no more than a lock
+        per node. The outputs are those of one node at a time, bit for bit: the inputs a
+        node sees are finished values, whatever ran beside it.
 
-        A failure blocks only what depends on it, as one at a time; a cancellation or an
-        engine error waits for the nodes in flight, then is raised."""
-        from concurrent.futures import FIRST_COMPLETED, ThreadPoolExecutor, wait
+        A failure blocks only what depends on it, as one at a time; a cancellation (or
+        an engine error, or Ctrl-C) stops the nodes in flight at their next check, waits
+        for them, then is raised here."""
+        from concurrent.futures import ThreadPoolExecutor
 
         g = self.graph
         waiting = {nid: {e.src for e in g.input_edges(nid) if e.src in plan} for nid in plan}
@@ -498,53 +521,94 @@ class Evaluator:
         rank = {nid: i for i, nid in enumerate(plan)}
         ready = [(-chain[nid], rank[nid], nid) for nid in plan if not waiting[nid]]
         heapq.heapify(ready)
-        running: dict = {}  # future -> (node, stats)
-        failure: BaseException | None = None
+        state = {"left": len(plan), "failure": None, "idle": 0}
+        started: dict[int, float] = {}  # worker -> when its node started
+        backoff = [BESIDE_AFTER_S] * self.node_threads  # worker -> the least it waits before looking again
+        cond = threading.Condition(threading.Lock())
 
-        def release(nid: str) -> None:
+        def finish(nid: str, st: NodeStats | None, result) -> None:  # under cond
+            if st is not None:
+                self._keep(nid, st, result, outputs, stats, errors)
+            state["left"] -= 1
             for d in dependents[nid]:
                 waiting[d].discard(nid)
                 if not waiting[d]:
                     heapq.heappush(ready, (-chain[d], rank[d], d))
 
-        pool = ThreadPoolExecutor(max_workers=self.node_threads, thread_name_prefix="hairgraph-node")
-        try:
-            while (ready and failure is None) or running:
-                while ready and failure is None and len(running) < self.node_threads:
+        def take(me: int) -> tuple | None:  # under cond: worker me's next node, None when to stop
+            while True:
+                if state["failure"] is not None or state["left"] == 0:
+                    cond.notify_all()
+                    return None
+                # A second node starts beside one that has run a while (a node of a
+                # millisecond is done before another thread would have helped, and two
+                # threads of small Python nodes only pass the GIL back and forth).
+                if ready and (not started or time.perf_counter() - min(started.values()) >= BESIDE_AFTER_S):
                     nid = heapq.heappop(ready)[2]
                     inputs = self._inputs_or_refusal(nid, outputs, stats, errors)
-                    if inputs is None:
-                        release(nid)
+                    if inputs is None:  # blocked, or an input missing: recorded
+                        finish(nid, None, None)
                         continue
-                    st = NodeStats(nid, g.nodes[nid].type_id)
-                    if not running and not ready:
-                        try:
-                            self._keep(nid, st, self._compute(nid, plan[nid], inputs, st), outputs, stats, errors)
-                        except BaseException as e:
-                            failure = e
-                            break
-                        release(nid)
-                        continue
-                    running[pool.submit(self._compute, nid, plan[nid], inputs, st)] = (nid, st)
-                if not running:
-                    continue
-                done, _ = wait(running, return_when=FIRST_COMPLETED)
-                for future in sorted(done, key=lambda f: rank[running[f][0]]):
-                    nid, st = running.pop(future)
-                    try:
-                        result = future.result()
-                    except BaseException as e:  # Cancelled, or an engine error: stop starting nodes
-                        if failure is None:
-                            failure = e
-                            if isinstance(e, Cancelled):
-                                self.cancel_event.set()  # the nodes in flight stop at their next check
-                        continue
-                    self._keep(nid, st, result, outputs, stats, errors)
-                    release(nid)
-        finally:
-            pool.shutdown(wait=True)
-        if failure is not None:
-            raise failure
+                    started[me] = time.perf_counter()
+                    backoff[me] = BESIDE_AFTER_S
+                    if ready and state["idle"]:
+                        cond.notify()  # more to do: a sleeping worker looks again
+                    return nid, NodeStats(nid, g.nodes[nid].type_id), inputs
+                if ready:  # the nodes running are young: look again once they are not
+                    age = time.perf_counter() - min(started.values())
+                    cond.wait(max(BESIDE_AFTER_S - age, backoff[me]))
+                    # a worker that keeps finding young nodes (many small ones, one after
+                    # another) looks less often: each look costs the busy one the GIL
+                    backoff[me] = min(2.0 * backoff[me], 16 * BESIDE_AFTER_S)
+                else:
+                    state["idle"] += 1
+                    cond.wait()
+                    state["idle"] -= 1
+
+        def work(me: int, taken: tuple | None) -> None:
+            """Worker ``me``: compute ``taken`` ((node, stats, inputs), or None), then
+            whatever is ready, until nothing is left or something failed."""
+            while True:
+                if taken is None:
+                    with cond:
+                        taken = take(me)
+                    if taken is None:
+                        return
+                nid, st, inputs = taken
+                taken = None
+                try:
+                    result = self._compute(nid, plan[nid], inputs, st)
+                except BaseException as e:  # Cancelled, an engine error, Ctrl-C: stop starting nodes
+                    with cond:
+                        started.pop(me, None)
+                        if state["failure"] is None:
+                            state["failure"] = e
+                            self.cancel_event.set()  # the nodes in flight stop at their next check
+                        cond.notify_all()
+                    return
+                with cond:
+                    started.pop(me, None)
+                    finish(nid, st, result)
+                    taken = take(me)
+                if taken is None:
+                    return
+
+        with cond:
+            first = take(0)  # this thread's, before the helpers start: a chain stays here
+        with ThreadPoolExecutor(max_workers=self.node_threads - 1, thread_name_prefix="hairgraph-node") as pool:
+            helpers = [pool.submit(work, i, None) for i in range(1, self.node_threads)]
+            try:
+                work(0, first)
+            except BaseException as e:  # Ctrl-C while this thread waited: stop the others too
+                with cond:
+                    if state["failure"] is None:
+                        state["failure"] = e
+                        self.cancel_event.set()
+                    cond.notify_all()
+            for h in helpers:
+                h.result()
+        if state["failure"] is not None:
+            raise state["failure"]
 
     def _lookup(self, nid: str, key: str):
         n = self.graph.nodes[nid]
