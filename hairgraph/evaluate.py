@@ -49,7 +49,9 @@ KEY_SCHEME = "hgkey1"
 
 
 NODE_THREADS_ENV = "HAIRGRAPH_NODE_THREADS"
-BESIDE_AFTER_S = 0.002  # a node starts beside another once that one has run this long
+# A node starts beside another once that one has run this long: well above the GIL's
+# switch interval (5 ms), or a node that only waited for the GIL would look long.
+BESIDE_AFTER_S = 0.02
 
 
 def default_node_threads() -> int:
@@ -497,7 +499,7 @@ class Evaluator:
         their time in code that lets go of the GIL (numpy, the GL rasteriser, x264,
         zlib), so the threads share the cores. Of the nodes ready at once, the one at
         the head of the longest chain of nodes still to compute starts first (that chain
-        gates the run). This thread is one of the workers, and each worker takes the
+        gates the run), beside one that has run 20 ms. This thread is one of the workers, and each worker takes the
         next ready node itself: a node that makes one node ready goes straight on to it,
         so a chain costs no hand-offs and a wide fan of small nodes no more than a lock
         per node. The outputs are those of one node at a time, bit for bit: the inputs a
@@ -540,8 +542,8 @@ class Evaluator:
                 if state["failure"] is not None or state["left"] == 0:
                     cond.notify_all()
                     return None
-                # A second node starts beside one that has run a while (a node of a
-                # millisecond is done before another thread would have helped, and two
+                # A second node starts beside one that has run a while (a node of
+                # milliseconds is done before another thread would have helped, and two
                 # threads of small Python nodes only pass the GIL back and forth).
                 if ready and (not started or time.perf_counter() - min(started.values()) >= BESIDE_AFTER_S):
                     nid = heapq.heappop(ready)[2]
@@ -559,7 +561,7 @@ class Evaluator:
                     cond.wait(max(BESIDE_AFTER_S - age, backoff[me]))
                     # a worker that keeps finding young nodes (many small ones, one after
                     # another) looks less often: each look costs the busy one the GIL
-                    backoff[me] = min(2.0 * backoff[me], 16 * BESIDE_AFTER_S)
+                    backoff[me] = min(2.0 * backoff[me], 4 * BESIDE_AFTER_S)
                 else:
                     state["idle"] += 1
                     cond.wait()

@@ -5,6 +5,10 @@ and re-evaluation after changing one parameter at the middle; the peer is the sa
 arithmetic as plain Python calls, so ``cold/direct`` is the engine's overhead factor
 and ``change_mid/cold`` should track the dirtied fraction (about 0.5 for the chain,
 1/1000 for the fan). Memory cache only: this measures the engine, not the disk.
+Each shape's cold run is measured again computing one node at a time
+(``node_threads=1``): the fan's nodes are independent, so the default scheduler runs
+them as a pool would, and that row shows what its bookkeeping costs on nodes of
+microseconds (a chain is run without it).
 """
 
 from __future__ import annotations
@@ -61,13 +65,13 @@ def _direct_chain(n: int) -> float:
     return x
 
 
-def _measure(build, n: int, mid: str, repeats: int) -> dict:
+def _measure(build, n: int, mid: str, repeats: int, node_threads: int | None = None) -> dict:
     out = {}
     colds, unchanged, changed = [], [], []
     counts = []
     for r in range(repeats):
         g = build(n)
-        ev = Evaluator(g)
+        ev = Evaluator(g, node_threads=node_threads)
         t, _ = median_seconds(lambda ev=ev: ev.evaluate(), 1)
         colds.append(t)
         t, _ = median_seconds(lambda ev=ev: ev.evaluate(), 1)
@@ -101,6 +105,16 @@ def run_engine_bench(repeats: int = 7, n: int = 1000) -> dict:
                 "unit": "nodes/s",
                 "repeats": repeats,
             }
+        # The same cold run computing one node at a time: what the scheduler that runs
+        # independent nodes at once (Evaluator.node_threads) costs on nodes this small.
+        one = _measure(build, n, mid, repeats, node_threads=1)["cold"]
+        results[f"{shape}_cold_one_node_thread"] = {
+            "seconds": one,
+            "rate": n / one,
+            "unit": "nodes/s",
+            "repeats": repeats,
+        }
+        ratios[f"{shape}_cold/{shape}_cold_one_node_thread"] = m["cold"] / one
         extra[f"{shape}_recomputed_after_change"] = m["recomputed"]
         ratios[f"{shape}_cold/direct_python"] = m["cold"] / direct
         ratios[f"{shape}_change_mid/{shape}_cold"] = m["change_mid"] / m["cold"]
