@@ -177,6 +177,7 @@ class DiskCache:
         self.evicted = 0  # entries this instance deleted to stay under the limit
         self.written = 0  # entries this instance wrote
         self.written_bytes = 0  # and their bytes on disk
+        self._tally = threading.Lock()  # nodes computing at once write from their threads
 
     def _path(self, key: str) -> Path:
         if not key.isalnum():
@@ -232,8 +233,9 @@ class DiskCache:
         p.parent.mkdir(parents=True, exist_ok=True)
         header = _HEADER.pack(MAGIC, hashlib.sha256(payload).digest(), len(payload))
         atomic_write_bytes(p, header + payload)
-        self.written += 1
-        self.written_bytes += size
+        with self._tally:
+            self.written += 1
+            self.written_bytes += size
         self._after_write(p, size)
         return True
 

@@ -72,6 +72,20 @@ def test_bad_set_values_exit_2_with_one_line(run_cli, registry, tmp_path):
         assert words in res.stderr and len(res.stderr.strip().splitlines()) == 1, res.stderr
 
 
+def test_node_threads_one_runs_the_same_and_a_bad_count_exits_2(run_cli, registry, tmp_path):
+    p = _graph_file(registry, tmp_path)
+    res = run_cli("run", p, "--out", tmp_path / "o", "--no-cache", "--node-threads", "1")
+    assert res.returncode == 0, res.stderr
+    assert (tmp_path / "o" / "result.txt").read_text() == "3.0"
+    for args, env, words in [
+        (["--node-threads", "0"], {}, "--node-threads must be at least 1"),
+        ([], {"HAIRGRAPH_NODE_THREADS": "many"}, "HAIRGRAPH_NODE_THREADS must be a whole number"),
+    ]:
+        res = run_cli("run", p, "--out", tmp_path / "o", "--no-cache", *args, **env)
+        assert res.returncode == 2, (args, env, res.stderr)
+        assert words in res.stderr and len(res.stderr.strip().splitlines()) == 1, res.stderr
+
+
 def test_a_failing_node_exits_1_naming_it_and_still_runs_the_rest(run_cli, registry, tmp_path):
     p = _graph_file(registry, tmp_path, fail=True, crash=True)
     out = tmp_path / "out"
