@@ -24,7 +24,6 @@ pieces are what the disk holds.
 from __future__ import annotations
 
 import hashlib
-import heapq
 import json
 import os
 import threading
@@ -493,17 +492,21 @@ class Evaluator:
             outputs[nid] = result
 
     def _run_concurrently(self, plan: dict[str, str], outputs: dict, stats: dict, errors: dict) -> None:
-        """Compute the planned nodes, up to ``node_threads`` at a time, each as soon as
-        its inputs are made, as Gaffer and Houdini cook independent branches at once:
-        the exports of a shot encode while another branch still runs. Most nodes spend
-        their time in code that lets go of the GIL (numpy, the GL rasteriser, x264,
-        zlib), so the threads share the cores. Of the nodes ready at once, the one at
-        the head of the longest chain of nodes still to compute starts first (that chain
-        gates the run), beside one that has run 20 ms. This thread is one of the workers, and each worker takes the
-        next ready node itself: a node that makes one node ready goes straight on to it,
-        so a chain costs no hand-offs and a wide fan of small nodes no more than a lock
-        per node. The outputs are those of one node at a time, bit for bit: the inputs a
-        node sees are finished values, whatever ran beside it.
+        """Compute the planned nodes with up to ``node_threads`` at a time, as Gaffer
+        and Houdini cook independent branches at once: the exports of a shot encode
+        while another branch still runs. Most nodes spend their time in code that lets
+        go of the GIL (numpy, the GL rasteriser, x264, zlib), so the threads share the
+        cores.
+
+        This thread computes the plan in its order, as one thread alone would. The
+        helpers take a node only beside one that has run ``BESIDE_AFTER_S``: the ready
+        node not yet taken at the head of the longest chain still to compute (that
+        chain gates the run). A node of milliseconds is done before a helper would have
+        helped, and two threads of small Python nodes only pass the GIL back and forth,
+        so a plan of small nodes costs what it costs on one thread. This thread skips
+        what a helper took and waits only for an input a helper is still making. The
+        outputs are those of one node at a time, bit for bit: a node sees finished
+        inputs, whatever ran beside it.
 
         A failure blocks only what depends on it, as one at a time; a cancellation (or
         an engine error, or Ctrl-C) stops the nodes in flight at their next check, waits
@@ -511,104 +514,113 @@ class Evaluator:
         from concurrent.futures import ThreadPoolExecutor
 
         g = self.graph
-        waiting = {nid: {e.src for e in g.input_edges(nid) if e.src in plan} for nid in plan}
-        dependents: dict[str, list[str]] = {nid: [] for nid in plan}
-        for nid, ups in waiting.items():
-            for u in ups:
-                dependents[u].append(nid)
-        chain = dict.fromkeys(plan, 1)  # the longest chain of planned nodes from each, itself included
-        for nid in reversed(plan):  # the plan is in dependency order: dependents come later
-            for d in dependents[nid]:
-                chain[nid] = max(chain[nid], chain[d] + 1)
-        rank = {nid: i for i, nid in enumerate(plan)}
-        ready = [(-chain[nid], rank[nid], nid) for nid in plan if not waiting[nid]]
-        heapq.heapify(ready)
-        state = {"left": len(plan), "failure": None, "idle": 0}
-        started: dict[int, float] = {}  # worker -> when its node started
-        backoff = [BESIDE_AFTER_S] * self.node_threads  # worker -> the least it waits before looking again
+        order = list(plan)
+        ups = {nid: [e.src for e in g.input_edges(nid) if e.src in plan] for nid in order}
+        claimed: dict[str, int] = {}  # node -> the worker that took it (setdefault: one wins)
+        finished: set[str] = set()
+        since: dict[int, float] = {}  # worker -> when the node it computes started
+        chain: dict[str, int] = {}  # the longest chain from each node, made at the first take
         cond = threading.Condition(threading.Lock())
+        state = {"failure": None, "taken": 0}
 
-        def finish(nid: str, st: NodeStats | None, result) -> None:  # under cond
-            if st is not None:
-                self._keep(nid, st, result, outputs, stats, errors)
-            state["left"] -= 1
-            for d in dependents[nid]:
-                waiting[d].discard(nid)
-                if not waiting[d]:
-                    heapq.heappush(ready, (-chain[d], rank[d], d))
-
-        def take(me: int) -> tuple | None:  # under cond: worker me's next node, None when to stop
-            while True:
-                if state["failure"] is not None or state["left"] == 0:
-                    cond.notify_all()
-                    return None
-                # A second node starts beside one that has run a while (a node of
-                # milliseconds is done before another thread would have helped, and two
-                # threads of small Python nodes only pass the GIL back and forth).
-                if ready and (not started or time.perf_counter() - min(started.values()) >= BESIDE_AFTER_S):
-                    nid = heapq.heappop(ready)[2]
-                    inputs = self._inputs_or_refusal(nid, outputs, stats, errors)
-                    if inputs is None:  # blocked, or an input missing: recorded
-                        finish(nid, None, None)
-                        continue
-                    started[me] = time.perf_counter()
-                    backoff[me] = BESIDE_AFTER_S
-                    if ready and state["idle"]:
-                        cond.notify()  # more to do: a sleeping worker looks again
-                    return nid, NodeStats(nid, g.nodes[nid].type_id), inputs
-                if ready:  # the nodes running are young: look again once they are not
-                    age = time.perf_counter() - min(started.values())
-                    cond.wait(max(BESIDE_AFTER_S - age, backoff[me]))
-                    # a worker that keeps finding young nodes (many small ones, one after
-                    # another) looks less often: each look costs the busy one the GIL
-                    backoff[me] = min(2.0 * backoff[me], 4 * BESIDE_AFTER_S)
-                else:
-                    state["idle"] += 1
-                    cond.wait()
-                    state["idle"] -= 1
-
-        def work(me: int, taken: tuple | None) -> None:
-            """Worker ``me``: compute ``taken`` ((node, stats, inputs), or None), then
-            whatever is ready, until nothing is left or something failed."""
-            while True:
-                if taken is None:
-                    with cond:
-                        taken = take(me)
-                    if taken is None:
-                        return
-                nid, st, inputs = taken
-                taken = None
-                try:
-                    result = self._compute(nid, plan[nid], inputs, st)
-                except BaseException as e:  # Cancelled, an engine error, Ctrl-C: stop starting nodes
-                    with cond:
-                        started.pop(me, None)
-                        if state["failure"] is None:
-                            state["failure"] = e
-                            self.cancel_event.set()  # the nodes in flight stop at their next check
-                        cond.notify_all()
-                    return
-                with cond:
-                    started.pop(me, None)
-                    finish(nid, st, result)
-                    taken = take(me)
-                if taken is None:
-                    return
-
-        with cond:
-            first = take(0)  # this thread's, before the helpers start: a chain stays here
-        with ThreadPoolExecutor(max_workers=self.node_threads - 1, thread_name_prefix="hairgraph-node") as pool:
-            helpers = [pool.submit(work, i, None) for i in range(1, self.node_threads)]
+        def run(nid: str, me: int) -> None:
             try:
-                work(0, first)
-            except BaseException as e:  # Ctrl-C while this thread waited: stop the others too
+                inputs = self._inputs_or_refusal(nid, outputs, stats, errors)
+                if inputs is not None:
+                    st = NodeStats(nid, g.nodes[nid].type_id)
+                    since[me] = time.perf_counter()
+                    try:
+                        result = self._compute(nid, plan[nid], inputs, st)
+                    finally:
+                        since.pop(me, None)
+                    self._keep(nid, st, result, outputs, stats, errors)
+            except BaseException as e:  # Cancelled, an engine error, Ctrl-C: stop starting nodes
+                with cond:
+                    if state["failure"] is None:
+                        state["failure"] = e
+                        self.cancel_event.set()  # the nodes in flight stop at their next check
+                    cond.notify_all()
+                raise
+            if me == 0:
+                finished.add(nid)  # helpers look with a timeout: no one to wake
+            else:
+                with cond:
+                    finished.add(nid)
+                    cond.notify_all()  # this thread may be waiting for it
+
+        def longest_chains() -> None:
+            below: dict[str, list[str]] = {nid: [] for nid in order}
+            for nid in order:
+                for u in ups[nid]:
+                    below[u].append(nid)
+            for nid in reversed(order):  # dependents come later in the plan
+                chain[nid] = 1 + max((chain[d] for d in below[nid]), default=0)
+
+        def pick() -> str | None:
+            """The ready node no one took with the longest chain below it."""
+            if not chain:
+                longest_chains()
+            best = None
+            for nid in order:
+                if nid not in claimed and all(u in finished for u in ups[nid]):
+                    if best is None or chain[nid] > chain[best]:
+                        best = nid
+            return best
+
+        def help_out(me: int) -> None:
+            wait = BESIDE_AFTER_S
+            while True:
+                with cond:
+                    if state["failure"] is not None or len(claimed) == len(order):
+                        return
+                    cond.wait(wait)
+                    if state["failure"] is not None:
+                        return
+                now = time.perf_counter()
+                if not any(now - t >= BESIDE_AFTER_S for t in list(since.values())):
+                    # young nodes, or none running: look again later, and less often
+                    # while that goes on (each look costs the busy thread the GIL)
+                    wait = min(2.0 * wait, 4 * BESIDE_AFTER_S)
+                    continue
+                nid = pick()
+                if nid is None or claimed.setdefault(nid, me) != me:
+                    continue
+                state["taken"] += 1
+                wait = BESIDE_AFTER_S
+                run(nid, me)
+
+        with ThreadPoolExecutor(max_workers=self.node_threads - 1, thread_name_prefix="hairgraph-node") as pool:
+            helpers = [pool.submit(help_out, i) for i in range(1, self.node_threads)]
+            try:
+                for nid in order:
+                    if state["failure"] is not None:
+                        break
+                    if claimed.setdefault(nid, 0) != 0:
+                        continue  # a helper took it
+                    while state["taken"] and not all(u in finished for u in ups[nid]):
+                        # an input a helper is still making: something else meanwhile
+                        other = pick()
+                        if other is not None and claimed.setdefault(other, 0) == 0:
+                            run(other, 0)
+                            continue
+                        with cond:  # until a helper finishes a node
+                            if state["failure"] is None and not all(u in finished for u in ups[nid]):
+                                cond.wait(BESIDE_AFTER_S)
+                        if state["failure"] is not None:
+                            break
+                    if state["failure"] is not None:
+                        break
+                    run(nid, 0)
+                with cond:
+                    cond.notify_all()  # every node is taken: the helpers stop looking
+                for h in helpers:
+                    h.result()
+            except BaseException as e:  # a failure here, or Ctrl-C: stop the helpers too
                 with cond:
                     if state["failure"] is None:
                         state["failure"] = e
                         self.cancel_event.set()
                     cond.notify_all()
-            for h in helpers:
-                h.result()
         if state["failure"] is not None:
             raise state["failure"]
 
