@@ -130,7 +130,9 @@ RENDER_FAMILIES = ("timeline.", "render.", "export.")
 def _render_seconds(graph, res) -> float:
     """Seconds of the per-frame nodes (poses, meshes, drawings, exported frames) in a run:
     the frame-aware ones of the timeline, render and export families (deform.rbf is
-    frame-aware too, fitting the key frames a request shows, but it is not rendering)."""
+    frame-aware too, fitting the key frames a request shows, but it is not rendering).
+    A sum of the nodes' own times: where two of them computed at once (the PNGs beside
+    the MP4), it counts the work, not the wall-clock time."""
     return sum(
         st.seconds
         for nid, st in res.stats.items()
