@@ -142,7 +142,8 @@ def _render_seconds(graph, res) -> float:
 
 def bench_graph(repeats: int) -> tuple[dict, dict, dict]:
     """wind_demo (graphs/, beside the package in a checkout): cold (memory cache only),
-    unchanged, after changing c, a cold run of ``--frames 10-19`` (its render against the
+    unchanged, after changing c (and after changing it again computing one node at a
+    time, ``node_threads=1``), a cold run of ``--frames 10-19`` (its render against the
     whole shot's), and the bytes a cold run writes to an empty disk cache."""
     import hairgraph
     from hairgraph.cache import DiskCache
@@ -152,7 +153,7 @@ def bench_graph(repeats: int) -> tuple[dict, dict, dict]:
     if not path.exists():
         raise RuntimeError(f"{path} is not here: the pipeline benchmark runs in a checkout of hairgraph")
     colds, recache, rechange, part_runs, renders, part_renders = [], [], [], [], [], []
-    cold_cpu, change_cpu, change_nodes = [], [], {}
+    cold_cpu, change_cpu, change_nodes, rechange_one = [], [], {}, []
     recomputed = []
     frames = None
     out = tempfile.TemporaryDirectory(prefix="hairgraph-bench-")
@@ -178,6 +179,14 @@ def bench_graph(repeats: int) -> tuple[dict, dict, dict]:
         recomputed = sorted(nid for nid, st in r.stats.items() if st.cached is None)
         for nid in recomputed:
             change_nodes.setdefault(nid, []).append(r.stats[nid].seconds)
+        # the same change again, computing one node at a time: what running independent
+        # nodes at once (the exports beside the drawings) saves on these cores
+        threads, ev.node_threads = ev.node_threads, 1
+        g.set("transition.c", float(g.get("transition.c")) * 0.5)
+        t0 = time.perf_counter()
+        ev.evaluate()
+        rechange_one.append(time.perf_counter() - t0)
+        ev.node_threads = threads
 
         g = hairgraph.load(path)
         ev = Evaluator(g, out_dir=out.name)  # cold again: nothing of the whole run to reuse
@@ -200,6 +209,7 @@ def bench_graph(repeats: int) -> tuple[dict, dict, dict]:
         "wind_demo_cold": _entry(cold, frames, "frames/s", repeats),
         "wind_demo_rerun_cached": _entry(cache, frames, "frames/s", repeats),
         "wind_demo_rerun_changed_c": _entry(change, frames, "frames/s", repeats),
+        "wind_demo_rerun_changed_c_one_node_thread": _entry(med(rechange_one), frames, "frames/s", repeats),
         "wind_demo_frames_10_19_cold": _entry(part, n_part, "frames/s", repeats),
         "wind_demo_render_all_frames": _entry(render, frames, "frames/s", repeats),
         "wind_demo_render_frames_10_19": _entry(part_render, n_part, "frames/s", repeats),
@@ -208,6 +218,7 @@ def bench_graph(repeats: int) -> tuple[dict, dict, dict]:
         "paper_120_frames_5_min/wind_demo_cold": PAPER_SECONDS_120_FRAMES * (frames / 120.0) / cold,
         "wind_demo_cold/wind_demo_rerun_changed_c": cold / change,
         "wind_demo_rerun_changed_c/wind_demo_cold": change / cold,  # the issue's bound: <= 0.30
+        "wind_demo_rerun_changed_c/wind_demo_rerun_changed_c_one_node_thread": change / med(rechange_one),
         "wind_demo_cold/wind_demo_rerun_cached": cold / max(cache, 1e-9),
         "render_frames_10_19/render_all_frames": part_render / render,  # the issue's bound: <= 0.25
     }
