@@ -398,8 +398,11 @@ class Evaluator:
             order.append(nid)
 
         self._preload(plan)
-        if self.node_threads > 1 and self._has_branches(plan):
-            self._run_concurrently(plan, outputs, stats, errors)
+        ups = (
+            {nid: [e.src for e in g.input_edges(nid) if e.src in plan] for nid in plan} if self.node_threads > 1 else {}
+        )
+        if ups and self._has_branches(ups):
+            self._run_concurrently(plan, ups, outputs, stats, errors)
         else:
             for nid, key in plan.items():
                 self._run_planned(nid, key, outputs, stats, errors)
@@ -457,20 +460,19 @@ class Evaluator:
             inputs[p] = outputs[e.src][e.src_port] if e is not None else self.feeds.get((nid, p))
         return inputs
 
-    def _has_branches(self, plan: dict[str, str]) -> bool:
-        """Whether two planned nodes could ever be ready at once: some planned node feeds
-        two planned nodes, or two planned nodes have no planned input (a chain runs one
-        node at a time, without the scheduler's bookkeeping)."""
-        g = self.graph
+    @staticmethod
+    def _has_branches(ups: dict[str, list[str]]) -> bool:
+        """Whether two planned nodes could ever be ready at once (``ups``: each planned
+        node's planned inputs): some planned node feeds two, or two have no planned
+        input. A chain runs one node at a time, without the scheduler."""
         roots = 0
         fed: set[str] = set()
-        for nid in plan:
-            ups = {e.src for e in g.input_edges(nid) if e.src in plan}
-            if not ups:
+        for inputs in ups.values():
+            if not inputs:
                 roots += 1
                 if roots > 1:
                     return True
-            for u in ups:
+            for u in set(inputs):
                 if u in fed:
                     return True
                 fed.add(u)
@@ -481,17 +483,16 @@ class Evaluator:
         if inputs is None:
             return
         st = NodeStats(nid, self.graph.nodes[nid].type_id)
-        self._keep(nid, st, self._compute(nid, key, inputs, st), outputs, stats, errors)
-
-    @staticmethod
-    def _keep(nid: str, st: NodeStats, result, outputs: dict, stats: dict, errors: dict) -> None:
+        result = self._compute(nid, key, inputs, st)
         stats[nid] = st
         if result is None:
             errors[nid] = st.error
         else:
             outputs[nid] = result
 
-    def _run_concurrently(self, plan: dict[str, str], outputs: dict, stats: dict, errors: dict) -> None:
+    def _run_concurrently(
+        self, plan: dict[str, str], ups: dict[str, list[str]], outputs: dict, stats: dict, errors: dict
+    ) -> None:
         """Compute the planned nodes with up to ``node_threads`` at a time, as Gaffer
         and Houdini cook independent branches at once: the exports of a shot encode
         while another branch still runs. Most nodes spend their time in code that lets
@@ -513,9 +514,7 @@ class Evaluator:
         for them, then is raised here."""
         from concurrent.futures import ThreadPoolExecutor
 
-        g = self.graph
         order = list(plan)
-        ups = {nid: [e.src for e in g.input_edges(nid) if e.src in plan] for nid in order}
         claimed: dict[str, int] = {}  # node -> the worker that took it (setdefault: one wins)
         finished: set[str] = set()
         since: dict[int, float] = {}  # worker -> when the node it computes started
@@ -524,16 +523,9 @@ class Evaluator:
         state = {"failure": None, "taken": 0}
 
         def run(nid: str, me: int) -> None:
+            since[me] = time.perf_counter()
             try:
-                inputs = self._inputs_or_refusal(nid, outputs, stats, errors)
-                if inputs is not None:
-                    st = NodeStats(nid, g.nodes[nid].type_id)
-                    since[me] = time.perf_counter()
-                    try:
-                        result = self._compute(nid, plan[nid], inputs, st)
-                    finally:
-                        since.pop(me, None)
-                    self._keep(nid, st, result, outputs, stats, errors)
+                self._run_planned(nid, plan[nid], outputs, stats, errors)
             except BaseException as e:  # Cancelled, an engine error, Ctrl-C: stop starting nodes
                 with cond:
                     if state["failure"] is None:
@@ -541,6 +533,8 @@ class Evaluator:
                         self.cancel_event.set()  # the nodes in flight stop at their next check
                     cond.notify_all()
                 raise
+            finally:
+                since.pop(me, None)
             if me == 0:
                 finished.add(nid)  # helpers look with a timeout: no one to wake
             else:
