@@ -39,7 +39,8 @@ def test_frame_lists_parse_and_print():
 
 @pytest.fixture(scope="module")
 def two_runs(tmp_path_factory):
-    """The small wind_demo run whole and for frames 3-5 and 9, each cold (no cache shared)."""
+    """The small wind_demo run whole (with independent nodes at once, and again one
+    node at a time) and for frames 3-5 and 9, each cold (no cache shared)."""
     import subprocess
     import sys
 
@@ -48,7 +49,7 @@ def two_runs(tmp_path_factory):
     sets = set_args(WIND)
     base = tmp_path_factory.mktemp("frames")
     outs = {}
-    for name, extra in (("full", []), ("part", ["--frames", "3-5,9"])):
+    for name, extra in (("full", []), ("part", ["--frames", "3-5,9"]), ("one_thread", ["--node-threads", "1"])):
         out = base / name
         res = subprocess.run(
             [sys.executable, "-m", "hairgraph.cli", "run", str(WIND), "--out", str(out), "--no-cache", "--quiet"]
@@ -102,6 +103,15 @@ def test_a_frame_range_has_the_pixels_of_the_whole_run(two_runs):
         a = iio.imread(two_runs["part"] / "wind_demo" / "frames" / name)
         b = iio.imread(two_runs["full"] / "wind_demo" / "frames" / name)
         np.testing.assert_array_equal(a, b, err_msg=name)
+
+
+def test_nodes_at_once_write_the_bits_of_one_node_at_a_time(two_runs):
+    at_once, one = two_runs["full"] / "wind_demo", two_runs["one_thread"] / "wind_demo"
+    for folder in ("frames", "svg"):
+        names = sorted(p.name for p in (at_once / folder).iterdir())
+        assert names and names == sorted(p.name for p in (one / folder).iterdir())
+        for name in names:
+            assert (at_once / folder / name).read_bytes() == (one / folder / name).read_bytes(), name
 
 
 def test_usd_of_a_frame_range_has_only_those_time_samples(two_runs):
