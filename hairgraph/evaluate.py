@@ -442,14 +442,14 @@ class Evaluator:
             for p, s in n.type.inputs.items()
             if not s.optional and g.input_edge(nid, p) is None and (nid, p) not in self.feeds
         ]
-        st = NodeStats(nid, n.type_id)
-        if failed_up:
-            st.error = f"not computed: upstream node {failed_up[0]!r} failed"
-            st.status = NodeStatus.BLOCKED
-        elif missing:
-            st.error = f"required input {missing[0]!r} is not connected"
-            st.status = NodeStatus.INCOMPLETE
-        if st.error:
+        if failed_up or missing:
+            st = NodeStats(nid, n.type_id)
+            if failed_up:
+                st.error = f"not computed: upstream node {failed_up[0]!r} failed"
+                st.status = NodeStatus.BLOCKED
+            else:
+                st.error = f"required input {missing[0]!r} is not connected"
+                st.status = NodeStatus.INCOMPLETE
             errors[nid] = st.error
             stats[nid] = st
             self._emit("node_failed", node=nid, stats=st)
@@ -522,16 +522,20 @@ class Evaluator:
         cond = threading.Condition(threading.Lock())
         state = {"failure": None, "taken": 0}
 
+        def fail(e: BaseException) -> None:
+            """Cancelled, an engine error, Ctrl-C: the first is raised; no node starts after it."""
+            with cond:
+                if state["failure"] is None:
+                    state["failure"] = e
+                    self.cancel_event.set()  # the nodes in flight stop at their next check
+                cond.notify_all()
+
         def run(nid: str, me: int) -> None:
             since[me] = time.perf_counter()
             try:
                 self._run_planned(nid, plan[nid], outputs, stats, errors)
-            except BaseException as e:  # Cancelled, an engine error, Ctrl-C: stop starting nodes
-                with cond:
-                    if state["failure"] is None:
-                        state["failure"] = e
-                        self.cancel_event.set()  # the nodes in flight stop at their next check
-                    cond.notify_all()
+            except BaseException as e:
+                fail(e)
                 raise
             finally:
                 since.pop(me, None)
@@ -610,11 +614,7 @@ class Evaluator:
                 for h in helpers:
                     h.result()
             except BaseException as e:  # a failure here, or Ctrl-C: stop the helpers too
-                with cond:
-                    if state["failure"] is None:
-                        state["failure"] = e
-                        self.cancel_event.set()
-                    cond.notify_all()
+                fail(e)
         if state["failure"] is not None:
             raise state["failure"]
 
