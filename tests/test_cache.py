@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 import hashlib
+import io
 import json
 import os
 import subprocess
 import sys
 import textwrap
 import time
+import zipfile
 
 import numpy as np
 import pytest
@@ -297,16 +299,71 @@ def test_run_keeps_the_cache_under_cache_size(run_cli, registry, tmp_path):
     assert 0 < _total(root) <= 45_000
 
 
-def test_rendered_images_are_stored_deflated_and_come_back_exact():
-    from hairgraph.data import decode, encode
-    from hairgraph.types import Frames
-
+def _cel_images():
     images = np.zeros((8, 180, 320, 3), np.uint8)  # flat cel colours, as render.toon draws
     images[:, 40:120, 60:260] = (200, 120, 80)
     images[:, 90:100] = (20, 20, 20)
+    return images
+
+
+def test_rendered_images_are_stored_compressed_and_come_back_exact():
+    from hairgraph.data import decode, encode
+    from hairgraph.types import Frames
+
+    images = _cel_images()
     frames = Frames(images, np.arange(16, dtype=np.int32) // 2, 24.0)
     floats = np.random.default_rng(0).normal(size=(200, 1000))
-    blob = encode({"frames": frames, "floats": floats})
-    assert len(blob) < floats.nbytes + images.nbytes // 20  # the images deflated, the floats stored
+    blob = encode({"frames": frames, "floats": floats, "drawing": images[3]})
+    # the images compressed; the floats and the small drawing stored as they are
+    assert len(blob) < floats.nbytes + images[3].nbytes + images.nbytes // 20
     back = decode(blob)
     assert np.array_equal(back["frames"].images, images) and np.array_equal(back["floats"], floats)
+    assert back["frames"].images.flags.writeable and back["frames"].images.dtype == np.uint8
+    assert np.array_equal(back["drawing"], images[3])  # one drawing under the threshold: stored as is
+
+
+def test_entries_written_with_deflated_images_still_read():
+    """Caches written before the images were Zstandard-compressed: the zip's own deflate."""
+    from hairgraph.data import decode
+
+    images = _cel_images()
+    header = json.dumps({"$d": {"img": {"$a": "a0"}}}).encode()
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w") as zf:
+        for name, arr, kind in (
+            ("__header__", np.frombuffer(header, np.uint8), zipfile.ZIP_STORED),
+            ("a0", images, zipfile.ZIP_DEFLATED),
+        ):
+            info = zipfile.ZipInfo(f"{name}.npy", date_time=(1980, 1, 1, 0, 0, 0))
+            info.compress_type = kind
+            with zf.open(info, "w") as f:
+                np.lib.format.write_array(f, arr, allow_pickle=False)
+    assert np.array_equal(decode(buf.getvalue())["img"], images)
+
+
+def test_a_compressed_image_that_does_not_fit_its_shape_is_not_read():
+    import imagecodecs
+
+    from hairgraph.data import CodecError, decode
+
+    images = _cel_images()
+
+    def blob(frame: bytes, shape) -> bytes:
+        header = json.dumps({"$z": "a0", "s": shape}).encode()
+        buf = io.BytesIO()
+        with zipfile.ZipFile(buf, "w") as zf:
+            for name, arr in (("__header__", np.frombuffer(header, np.uint8)), ("a0", np.frombuffer(frame, np.uint8))):
+                with zf.open(f"{name}.npy", "w") as f:
+                    np.lib.format.write_array(f, arr, allow_pickle=False)
+        return buf.getvalue()
+
+    frame = imagecodecs.zstd_encode(images.tobytes())
+    assert np.array_equal(decode(blob(frame, list(images.shape))), images)
+    for bad_frame, shape in (
+        (frame, [8, 180, 320, 2]),  # more bytes than the shape holds
+        (frame, [8, 180, 320, 4]),  # fewer
+        (frame[:-7], list(images.shape)),  # cut short
+        (frame, [-1, 3]),
+    ):
+        with pytest.raises(CodecError):
+            decode(blob(bad_frame, shape))

@@ -7,8 +7,10 @@ units, numpy inside each unit) with the same answers checked; projecting that da
 into the key camera; and the ``graphs/wind_demo.hgraph`` graph (120 frames): its cold
 run, its unchanged re-run (served from the in-memory cache) and its re-run after
 changing ``timeline.transition``'s c, which must recompute only the transition and what
-follows it (the nodes recomputed are reported). The paper's figure to beat: a 120-frame
-animation in 5 minutes.
+follows it (the nodes recomputed are reported); the same cold run and re-run as a user
+at a shell makes them (``hairgraph run`` in a fresh process, with a disk cache); and
+storing a drawing in the disk cache against numpy's ``savez_compressed``. The paper's
+figure to beat: a 120-frame animation in 5 minutes.
 """
 
 from __future__ import annotations
@@ -168,6 +170,7 @@ def bench_graph(repeats: int) -> tuple[dict, dict, dict]:
             raise RuntimeError(f"wind_demo failed: {r.errors}")
         renders.append(_render_seconds(g, r))
         frames = r.outputs["transition"]["animation"].n_frames
+        drawings = r.outputs["toon"]["frames"].images
         t0 = time.perf_counter()
         ev.evaluate()
         recache.append(time.perf_counter() - t0)
@@ -201,6 +204,7 @@ def bench_graph(repeats: int) -> tuple[dict, dict, dict]:
         r = Evaluator(hairgraph.load(path), out_dir=out.name, disk=disk).evaluate()
         cache_bytes = disk.written_bytes
     out.cleanup()
+    codec_results, codec_ratios, codec_info = bench_cache_codec(drawings, repeats)
     med = statistics.median
     cold, cache, change, part = (med(x) for x in (colds, recache, rechange, part_runs))
     render, part_render = med(renders), med(part_renders)
@@ -241,8 +245,99 @@ def bench_graph(repeats: int) -> tuple[dict, dict, dict]:
         "frames": frames,
         "cold_run_cache_bytes_written": cache_bytes,  # the issue's bound: <= 100 MB
         "render_nodes": "the per-frame nodes: timeline.transition, render.thickness, render.toon and the exports",
+        **codec_info,
+    }
+    return {**results, **codec_results}, {**ratios, **codec_ratios}, info
+
+
+def bench_cache_codec(drawings: np.ndarray, repeats: int, n: int = 12) -> tuple[dict, dict, dict]:
+    """Storing a drawing in the disk cache (``hairgraph.data.encode``, Zstandard) against
+    numpy's ``savez_compressed`` (deflate), the obvious peer, on ``n`` of wind_demo's
+    drawings ((D, H, W, 3) uint8), seconds per drawing, with the bytes each makes and
+    the time to read one back (``decode``). A CLI run stores every drawing it makes."""
+    import io
+
+    from hairgraph import data
+
+    picks = drawings[np.unique(np.linspace(0, len(drawings) - 1, min(n, len(drawings))).round().astype(int))]
+
+    def peer(image):
+        buf = io.BytesIO()
+        np.savez_compressed(buf, image=image)
+        return buf.getvalue()
+
+    ours, theirs, reads, sizes = [], [], [], {}
+    for _ in range(repeats):  # interleaved, so a busy machine slows both alike
+        t0 = time.perf_counter()
+        blobs = [data.encode(im) for im in picks]
+        t1 = time.perf_counter()
+        peer_blobs = [peer(im) for im in picks]
+        t2 = time.perf_counter()
+        for b in blobs:
+            data.decode(b)
+        t3 = time.perf_counter()
+        ours.append((t1 - t0) / len(picks))
+        theirs.append((t2 - t1) / len(picks))
+        reads.append((t3 - t2) / len(picks))
+        sizes = {"ours": np.mean([len(b) for b in blobs]), "peer": np.mean([len(b) for b in peer_blobs])}
+    med = statistics.median
+    results = {
+        "cache_store_drawing": _entry(med(ours), 1, "drawings/s", repeats),
+        "cache_store_drawing_savez_compressed": _entry(med(theirs), 1, "drawings/s", repeats),
+        "cache_read_drawing": _entry(med(reads), 1, "drawings/s", repeats),
+    }
+    ratios = {
+        "cache_store_drawing_savez_compressed/cache_store_drawing": med(theirs) / med(ours),
+        "cache_drawing_bytes/savez_compressed_bytes": sizes["ours"] / sizes["peer"],
+    }
+    info = {
+        "cache_drawing_bytes": int(sizes["ours"]),
+        "cache_drawing_bytes_savez_compressed": int(sizes["peer"]),
+        "cache_drawing_raw_bytes": int(picks[0].nbytes),
     }
     return results, ratios, info
+
+
+def bench_cli(repeats: int) -> tuple[dict, dict, dict]:
+    """wind_demo as a user at a shell runs it: ``hairgraph run`` in a fresh process each
+    time, with an empty disk cache (cold), then the same cache after ``--set
+    transition.c=...`` (the re-run after changing c), interleaved. Includes starting
+    Python, the imports, the OpenGL contexts and reading and writing the disk cache, which
+    the in-process figures leave out."""
+    import subprocess
+    import sys
+
+    path = Path(__file__).resolve().parents[2] / "graphs" / "wind_demo.hgraph"
+    env = {**os.environ, "PYOPENGL_PLATFORM": os.environ.get("PYOPENGL_PLATFORM", "egl")}
+    script = "import sys; from hairgraph.cli import main; sys.exit(main())"
+
+    def run(out: str, cache: str, *extra: str) -> float:
+        cmd = [sys.executable, "-c", script, "run", str(path), "--out", out, "--cache", cache, "--quiet", *extra]
+        t0 = time.perf_counter()
+        res = subprocess.run(cmd, env=env, capture_output=True, text=True)
+        seconds = time.perf_counter() - t0
+        if res.returncode != 0:
+            raise RuntimeError(f"hairgraph run {' '.join(extra)} failed: {res.stderr.strip()[-500:]}")
+        return seconds
+
+    colds, changes = [], []
+    for k in range(repeats):
+        with tempfile.TemporaryDirectory(prefix="hairgraph-bench-cli-") as tmp:
+            out, cache = os.path.join(tmp, "out"), os.path.join(tmp, "cache")
+            colds.append(run(out, cache))
+            changes.append(run(out, cache, "--set", f"transition.c={0.5 + 0.1 * k}"))
+    med = statistics.median
+    cold, change = med(colds), med(changes)
+    results = {
+        "wind_demo_cli_cold": _entry(cold, 1, "runs/s", repeats),
+        "wind_demo_cli_rerun_changed_c": _entry(change, 1, "runs/s", repeats),
+    }
+    ratios = {"wind_demo_cli_rerun_changed_c/wind_demo_cli_cold": change / cold}
+    return (
+        results,
+        ratios,
+        {"cli_runs": "hairgraph run graphs/wind_demo.hgraph --cache (empty) --quiet, each in a fresh process"},
+    )
 
 
 def bench_render(repeats: int) -> tuple[dict, dict, dict]:
@@ -259,7 +354,7 @@ def run_pipeline_bench(repeats: int = 3) -> dict:
     from .common import machine_info
 
     results, ratios, info = {}, {}, {}
-    for part in (bench_match, bench_render, bench_graph):
+    for part in (bench_match, bench_render, bench_graph, bench_cli):
         r, q, i = part(repeats)
         results.update(r)
         ratios.update(q)
