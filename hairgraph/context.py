@@ -37,6 +37,7 @@ class EvalContext:
         disk=None,
         node_key: str = "",
         frames: tuple[int, ...] | None = None,
+        requested_frames: tuple[int, ...] | None = None,
         memory=None,
         piece_scope: str = "",
     ):
@@ -52,6 +53,9 @@ class EvalContext:
         self.node_key = node_key
         # The shot frames asked for (sorted, distinct), or None for the whole shot.
         self.frames = frames
+        # The evaluation's own request (``frames`` may hold more: a hold's earlier frames),
+        # which a refusal names: the frames the user asked for, not those a node added.
+        self.requested_frames = requested_frames if requested_frames is not None else frames
         self._memory = memory
         self._piece_scope = piece_scope  # the node type and version: pieces of one type only
         self.pieces = {"reused": 0, "computed": 0}
@@ -129,7 +133,7 @@ class EvalContext:
         refused (NodeInputError, one line)."""
         from .frame_set import frames_in_shot
 
-        return frames_in_shot(self.frames, n_frames)
+        return frames_in_shot(self.frames, n_frames, requested=self.requested_frames)
 
     def _piece_key(self, content_digest: str) -> str:
         import hashlib

@@ -676,6 +676,7 @@ class Evaluator:
             disk=self.disk,
             node_key=key,
             frames=self._node_frames.get(nid, self._frames) if nt.frame_aware else None,
+            requested_frames=self._frames if nt.frame_aware else None,
             memory=self.memory,
             piece_scope=f"{nt.type_id}@{nt.version}",
         )

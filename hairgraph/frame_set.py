@@ -81,13 +81,17 @@ def format_frames(frames: tuple[int, ...] | None) -> str:
     return ",".join(parts)
 
 
-def frames_in_shot(frames: tuple[int, ...] | None, n_frames: int) -> np.ndarray:
+def frames_in_shot(
+    frames: tuple[int, ...] | None, n_frames: int, requested: tuple[int, ...] | None = None
+) -> np.ndarray:
     """(N,) int64, the requested frames of a shot of ``n_frames`` (all of them for None).
-    A request reaching past the shot is refused with one line (NodeInputError)."""
+    A request reaching past the shot is refused with one line (NodeInputError) naming the
+    frames past its end: those of ``requested`` (the evaluation's own request, of which
+    ``frames`` may be a widening: a hold's earlier frames) where it has any."""
     if frames is None:
         return np.arange(n_frames, dtype=np.int64)
     if frames and frames[-1] >= n_frames:
-        outside = [f for f in frames if f >= n_frames]
+        outside = [f for f in requested or () if f >= n_frames] or [f for f in frames if f >= n_frames]
         raise NodeInputError(
             f"frames {format_frames(tuple(outside))}: the shot has {n_frames} frames (0-{n_frames - 1})"
         )

@@ -134,6 +134,14 @@ def test_frames_past_the_shot_are_one_clear_line(run_cli, tmp_path):
     assert res.returncode == 2 and "--frames" in res.stderr
 
 
+def test_a_frame_past_the_shot_is_named_as_asked_for_not_as_a_hold_widens_it():
+    g = _small_wind_demo()
+    res = Evaluator(g).evaluate(["toon.frames"], frames=[999])  # on twos: the hold's 998 too
+    assert not res.ok
+    error = res.errors["transition"]
+    assert "frames 999: the shot has" in error and "998" not in error
+
+
 def test_a_frame_request_makes_only_the_poses_and_key_frames_its_frames_show():
     from hairgraph_nodes.common.key_spans import keys_shown
 
