@@ -364,6 +364,10 @@ def cmd_editor(args) -> int:
 def cmd_bench(args) -> int:
     from . import bench
 
+    for flag in ("repeats", "chains", "designs"):  # 0 or less: nothing to measure
+        value = getattr(args, flag, None)
+        if value is not None and value < 1:
+            raise InputError(f"--{flag}: {value} must be at least 1")
     result = bench.run(args.name, repeats=args.repeats, options=vars(args))
     if args.json:
         print(json.dumps(result, indent=2))

@@ -83,7 +83,7 @@ def encode(value: Any) -> bytes:
     # only large 8-bit arrays are compressed: rendered images, flat cel colours, which
     # Zstandard packs sixty-fold. Each goes in as its Zstandard frame, a uint8 array of
     # its own, with the array's shape in the header ("$z"). Zstandard, not the zip's own
-    # deflate: a 1280x720 drawing takes 1.5 ms instead of 16 ms at deflate's default
+    # deflate: a 1280x720 drawing takes 1.2 ms instead of 16 ms at deflate's default
     # level for the same size (a CLI re-run stores every new drawing). Float arrays
     # barely compress and are stored as they are.
     with zipfile.ZipFile(buf, "w", allowZip64=True) as zf:

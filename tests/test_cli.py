@@ -121,6 +121,13 @@ def test_nodes_json_lists_ports_and_params(run_cli):
     assert types["test.add"]["inputs"][0] == {"name": "a", "type": "float", "optional": False, "doc": ""}
 
 
+def test_bench_counts_below_one_are_one_line_and_exit_2(run_cli):
+    for args in (("pipeline", "--repeats", "0"), ("sim", "--chains", "-3"), ("sim", "--designs", "0")):
+        res = run_cli("bench", *args)
+        assert res.returncode == 2, res.stderr
+        assert res.stderr.strip().splitlines() == [f"hairgraph: {args[1]}: {args[2]} must be at least 1"]
+
+
 def test_bench_engine_json(run_cli):
     res = run_cli("bench", "engine", "--json", "--repeats", "3")
     assert res.returncode == 0, res.stderr
