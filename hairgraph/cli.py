@@ -141,6 +141,11 @@ def cmd_run(args) -> int:
 
     g = _load_with_sets(args)
     frames = parse_frames(args.frames) if args.frames is not None else None
+    # every option checked before anything is made (the output folder, a Dask cluster)
+    if args.workers is not None and args.workers < 1:
+        raise InputError("--workers must be at least 1")
+    if args.node_threads is not None and args.node_threads < 1:
+        raise InputError("--node-threads must be at least 1")
     disk = None if args.no_cache else DiskCache(args.cache, limit_bytes=_cache_size(args))
     out = Path(args.out)
     if out.exists() and not out.is_dir():
@@ -152,16 +157,12 @@ def cmd_run(args) -> int:
     if disk is not None:
         disk.sweep_temporaries()  # what a run killed mid-write left: never read, only clutter
     executor = None
-    if args.scheduler or args.workers:
+    if args.scheduler or args.workers is not None:
         from .distributed import DaskExecutor
 
-        if args.workers is not None and args.workers < 1:
-            raise InputError("--workers must be at least 1")
         executor = DaskExecutor(address=args.scheduler, n_workers=args.workers)
         if not args.quiet:
             sys.stderr.write(f"hairgraph: running chunks on {executor.describe()}\n")
-    if args.node_threads is not None and args.node_threads < 1:
-        raise InputError("--node-threads must be at least 1")
     ev = Evaluator(g, disk=disk, out_dir=out, executor=executor, node_threads=args.node_threads)
     ev.subscribe(ProgressPrinter(quiet=args.quiet))
     t0 = time.perf_counter()

@@ -146,6 +146,30 @@ def test_usage_errors_exit_2(run_cli):
     assert res.returncode == 2 and "Traceback" not in res.stderr
 
 
+def test_the_editor_refuses_a_missing_or_broken_file_in_one_line_exit_2(run_cli, tmp_path):
+    broken = tmp_path / "broken.hgraph"
+    broken.write_text("{")
+    cases = {
+        tmp_path / "missing.hgraph": "missing.hgraph: no such file",
+        tmp_path: "is a folder, not a file",
+        broken: "broken.hgraph: not valid JSON",
+    }
+    for path, why in cases.items():
+        res = run_cli("editor", path, "--screenshot", tmp_path / "shot.png", QT_QPA_PLATFORM="offscreen")
+        assert res.returncode == 2, res.stderr  # not Qt's abort on a thread left running
+        lines = res.stderr.strip().splitlines()
+        assert len(lines) == 1 and why in lines[0], res.stderr
+    assert not (tmp_path / "shot.png").exists()
+
+
+def test_run_options_are_checked_before_anything_is_made(run_cli, registry, tmp_path):
+    p = _graph_file(registry, tmp_path)
+    for flag in ("--workers", "--node-threads"):
+        res = run_cli("run", p, "--out", tmp_path / "out", flag, "0")
+        assert res.returncode == 2 and res.stderr.strip() == f"hairgraph: {flag} must be at least 1"
+    assert not (tmp_path / "out").exists()
+
+
 def test_a_node_refusing_its_input_is_bad_input_exit_2(run_cli, registry, tmp_path):
     p = _graph_file(registry, tmp_path, fail=True)  # NodeInputError: a broken file, a NaN...
     res = run_cli("run", p, "--out", tmp_path / "out")

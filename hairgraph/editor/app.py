@@ -643,16 +643,19 @@ def run(args) -> int:
     shot = getattr(args, "screenshot", None)
     if shot:
         os.environ.setdefault("HAIRGRAPH_EDITOR_QUIET", "1")
+    if args.file and not Path(args.file).is_file():
+        # before the window (and its evaluation thread) exists: nothing to take down
+        why = "is a folder, not a file" if Path(args.file).is_dir() else "no such file"
+        sys.stderr.write(f"hairgraph: {args.file}: {why}\n")
+        return 2
     win = MainWindow()
     if shot:
         win.resize(1920, 1200)  # room for the canvas and every viewer in one picture
-    if args.file:
-        if not Path(args.file).exists():
-            sys.stderr.write(f"hairgraph: {args.file}: no such file\n")
-            return 2
-        if not win.documents.open_file(args.file, confirm=False, offer_recovery=not shot):
-            sys.stderr.write(f"hairgraph: cannot open {args.file}\n")
-            return 2
+    if args.file and not win.documents.open_file(args.file, confirm=False, offer_recovery=not shot):
+        why = win.documents.open_error or f"cannot open {args.file}"
+        sys.stderr.write(f"hairgraph: {why}\n")
+        win.live.stop()  # the evaluation thread ends before the process does
+        return 2
     elif not shot:
         win.documents.maybe_recover(None)
     win.show()

@@ -50,6 +50,7 @@ class DocumentController(QObject):
         self.recovery_dir = Path(recovery_dir) if recovery_dir else default_recovery_dir()
         self.doc = Document(Graph(registry), self)
         self.force_dirty = False  # a recovered document is unsaved although its stack is clean
+        self.open_error: str | None = None  # why the last open_file failed
         self._autosaved_revision = -1
         self._autosave_timer = QTimer(self, interval=AUTOSAVE_MS)
         self._autosave_timer.timeout.connect(self.autosave)
@@ -194,9 +195,11 @@ class DocumentController(QObject):
         if offer_recovery and self.maybe_recover(path):
             self._add_recent(path)
             return True
+        self.open_error = None
         try:
             g = load(path, self.base_registry)
         except (HairgraphError, OSError) as e:
+            self.open_error = str(e)  # for the command line's one line
             self._show(f"cannot open: {e}")
             if not os.environ.get("HAIRGRAPH_EDITOR_QUIET"):
                 QMessageBox.warning(self.window, "Cannot open", str(e))
