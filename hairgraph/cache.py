@@ -177,7 +177,11 @@ class DiskCache:
         self.evicted = 0  # entries this instance deleted to stay under the limit
         self.written = 0  # entries this instance wrote
         self.written_bytes = 0  # and their bytes on disk
+        self.write_errors = 0  # writes queued by put_later that failed (a full disk...)
         self._tally = threading.Lock()  # nodes computing at once write from their threads
+        self._writer = None  # put_later's thread, made on first use
+        self._pending: list = []  # its writes not yet waited for by flush
+        self._pending_lock = threading.Lock()
 
     def _path(self, key: str) -> Path:
         if not key.isalnum():
@@ -238,6 +242,39 @@ class DiskCache:
             self.written_bytes += size
         self._after_write(p, size)
         return True
+
+    MAX_PENDING = 64  # writes put_later queues before its caller waits for the oldest
+
+    def put_later(self, key: str, value: Any) -> None:
+        """``put`` on this cache's writer thread, so that the caller goes on at once (an
+        editor's frame in view does not wait for the projection it made to be stored);
+        ``flush`` waits for every write queued. A write that fails is counted in
+        ``write_errors``, never raised: the cache only saves work. The thread is not a
+        daemon: what is queued is written before the process exits, whole or not at all."""
+        from concurrent.futures import ThreadPoolExecutor
+
+        with self._pending_lock:
+            if self._writer is None:
+                self._writer = ThreadPoolExecutor(max_workers=1, thread_name_prefix="hairgraph-cache-writer")
+            self._pending = [f for f in self._pending if not f.done()]
+            self._pending.append(self._writer.submit(self._put_quietly, key, value))
+            oldest = self._pending[0] if len(self._pending) > self.MAX_PENDING else None
+        if oldest is not None:  # a slow disk: the caller waits rather than memory filling up
+            oldest.result()
+
+    def _put_quietly(self, key: str, value: Any) -> None:
+        try:
+            self.put(key, value)
+        except Exception:  # noqa: BLE001 - an unwritable cache is no reason to fail a run
+            with self._tally:
+                self.write_errors += 1
+
+    def flush(self) -> None:
+        """Wait until every write ``put_later`` queued is on disk (or has failed)."""
+        with self._pending_lock:
+            pending, self._pending = self._pending, []
+        for f in pending:
+            f.result()
 
     LOW_WATER = 0.9  # eviction after a write frees down to this share of the limit
 

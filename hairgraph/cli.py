@@ -135,7 +135,7 @@ def _report_values(ev, g, res) -> dict:
 
 
 def cmd_run(args) -> int:
-    from .cache import DiskCache, atomic_write_bytes
+    from .cache import atomic_write_bytes
     from .evaluate import Evaluator
     from .frame_set import format_frames, parse_frames
 
@@ -146,7 +146,7 @@ def cmd_run(args) -> int:
         raise InputError("--workers must be at least 1")
     if args.node_threads is not None and args.node_threads < 1:
         raise InputError("--node-threads must be at least 1")
-    disk = None if args.no_cache else DiskCache(args.cache, limit_bytes=_cache_size(args))
+    disk = _disk_cache(args)
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise InputError("--out names a file, not a folder", file=str(out))
@@ -163,7 +163,8 @@ def cmd_run(args) -> int:
         executor = DaskExecutor(address=args.scheduler, n_workers=args.workers)
         if not args.quiet:
             sys.stderr.write(f"hairgraph: running chunks on {executor.describe()}\n")
-    ev = Evaluator(g, disk=disk, out_dir=out, executor=executor, node_threads=args.node_threads)
+    # write-behind: storing a result in the cache overlaps the nodes after it
+    ev = Evaluator(g, disk=disk, out_dir=out, executor=executor, node_threads=args.node_threads, write_behind=True)
     ev.subscribe(ProgressPrinter(quiet=args.quiet))
     t0 = time.perf_counter()
     try:
@@ -171,6 +172,13 @@ def cmd_run(args) -> int:
     finally:
         if executor is not None:
             executor.close()
+        if disk is not None:
+            disk.flush()  # every result stored before the run reports (and prunes)
+            if disk.write_errors:
+                sys.stderr.write(
+                    f"hairgraph: warning: {disk.write_errors} results could not be stored in the cache "
+                    f"{disk.root} (a full disk? no write permission?): the next run computes them again\n"
+                )
         if disk is not None and (disk.written or executor is not None):
             disk.prune()  # one scan: under the limit whatever other runs (or workers) wrote meanwhile
     wall = time.perf_counter() - t0
@@ -326,6 +334,30 @@ def _cache_size(args) -> int | None:
         raise InputError(f"--cache-size: {e}") from None
 
 
+def _disk_cache(args):
+    """The disk cache ``--cache``/``--no-cache``/``--cache-size`` ask for (None: none)."""
+    from .cache import DiskCache
+
+    if getattr(args, "no_cache", False):
+        return None
+    disk = DiskCache(args.cache, limit_bytes=_cache_size(args))
+    if disk.root.exists() and not disk.root.is_dir():
+        raise InputError("--cache names a file, not a folder", file=str(disk.root))
+    return disk
+
+
+def _add_disk_cache_options(p, what: str) -> None:
+    c = p.add_mutually_exclusive_group()
+    c.add_argument("--cache", metavar="DIR", default=None, help="disk cache folder (default: the user cache dir)")
+    c.add_argument("--no-cache", action="store_true", help=f"use no disk cache ({what})")
+    p.add_argument(
+        "--cache-size",
+        metavar="SIZE",
+        default=None,
+        help="disk cache limit, e.g. 500MB, 2GB, or bytes (default: $HAIRGRAPH_CACHE_SIZE or 4GiB)",
+    )
+
+
 def _mb(n: int) -> str:
     return f"{n / 1e6:.1f} MB" if n < 10**9 else f"{n / 1e9:.2f} GB"
 
@@ -359,6 +391,9 @@ def cmd_editor(args) -> int:
         raise InputError(
             "the node editor is not part of this version (it needs PySide6 and hairgraph.editor)"
         ) from None
+    args.disk_cache = _disk_cache(args)
+    if args.disk_cache is not None:
+        args.disk_cache.sweep_temporaries()
     return editor_main(args)
 
 
@@ -391,15 +426,7 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         help="render and write only these shot frames, counted from 0 like key frames: 10-19, 0,12,24, 0-119:2",
     )
-    c = r.add_mutually_exclusive_group()
-    c.add_argument("--cache", metavar="DIR", default=None, help="disk cache folder (default: the user cache dir)")
-    c.add_argument("--no-cache", action="store_true", help="use no disk cache")
-    r.add_argument(
-        "--cache-size",
-        metavar="SIZE",
-        default=None,
-        help="disk cache limit, e.g. 500MB, 2GB, or bytes (default: $HAIRGRAPH_CACHE_SIZE or 4GiB)",
-    )
+    _add_disk_cache_options(r, "compute everything")
     s = r.add_mutually_exclusive_group()
     s.add_argument("--scheduler", metavar="ADDRESS", help="run chunks of work on this Dask scheduler (tcp://host:8786)")
     s.add_argument("--workers", type=int, metavar="N", help="run chunks of work on a local Dask cluster of N workers")
@@ -461,6 +488,8 @@ def build_parser() -> argparse.ArgumentParser:
     e = sub.add_parser("editor", help="the Qt node editor")
     e.add_argument("file", nargs="?")
     e.add_argument("--screenshot", metavar="PNG")
+    # the same cache as run's: a shot run at a shell opens with its results, and back
+    _add_disk_cache_options(e, "keep results in memory only")
     e.set_defaults(fn=cmd_editor)
 
     b = sub.add_parser("bench", help="benchmarks, each against its peer in the same run")

@@ -35,6 +35,7 @@ class EvalContext:
         on_warning: Callable[[str, str], None] | None = None,
         executor=None,
         disk=None,
+        write_behind: bool = False,
         node_key: str = "",
         frames: tuple[int, ...] | None = None,
         requested_frames: tuple[int, ...] | None = None,
@@ -50,6 +51,7 @@ class EvalContext:
         self.warnings: list[str] = []
         self._executor = executor
         self._disk = disk
+        self._write_behind = write_behind  # pieces stored by disk.put_later (see Evaluator)
         self.node_key = node_key
         # The shot frames asked for (sorted, distinct), or None for the whole shot.
         self.frames = frames
@@ -167,7 +169,7 @@ class EvalContext:
         if self._memory is not None:
             self._memory.put(key, value)
         if disk and self._disk is not None:
-            self._disk.put(key, value)
+            (self._disk.put_later if self._write_behind else self._disk.put)(key, value)
 
     # files ---------------------------------------------------------------------
     def resolve_input(self, path: str) -> Path:

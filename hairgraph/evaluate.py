@@ -181,6 +181,7 @@ class Evaluator:
         base_dir: str | Path | None = None,
         executor=None,
         node_threads: int | None = None,
+        write_behind: bool = False,
     ):
         self.graph = graph
         self.memory = memory if memory is not None else MemoryCache()
@@ -206,6 +207,11 @@ class Evaluator:
         self.feeds: dict[tuple[str, str], Any] = {}
         # how many nodes compute at once (see _run_concurrently); 1: one after another
         self.node_threads = default_node_threads() if node_threads is None else max(1, int(node_threads))
+        # Results go to the disk cache on its writer thread (``DiskCache.put_later``), the
+        # nodes after them not waiting; whoever reads the disk after evaluating (a
+        # pruning, another process) calls ``disk.flush()`` first. False: each stored
+        # before the next node starts.
+        self.write_behind = bool(write_behind)
 
     # wiring ----------------------------------------------------------------------------
     @property
@@ -674,6 +680,7 @@ class Evaluator:
             on_warning=lambda node, msg: self._emit("node_warning", node=node, message=msg),
             executor=self.executor,
             disk=self.disk,
+            write_behind=self.write_behind,
             node_key=key,
             frames=self._node_frames.get(nid, self._frames) if nt.frame_aware else None,
             requested_frames=self._frames if nt.frame_aware else None,
@@ -717,13 +724,16 @@ class Evaluator:
                 files.append([str(p), stat.st_size, stat.st_mtime_ns])
             self.memory.put(key, {"outputs": result, "files": files})
             if self.disk is not None:
-                self.disk.put(key, {"outputs": result, "files": files})
+                self._disk_put(key, {"outputs": result, "files": files})
         else:
             self.memory.put(key, result)
             if self.disk is not None and not nt.frame_aware:
-                self.disk.put(key, result)
+                self._disk_put(key, result)
         self._emit("node_finished", node=nid, stats=st)
         return result
+
+    def _disk_put(self, key: str, value) -> None:
+        (self.disk.put_later if self.write_behind else self.disk.put)(key, value)
 
     def pull(self, *refs: str, frames=None):
         """Values for "node.port" refs (for the shot ``frames``, as ``evaluate`` takes

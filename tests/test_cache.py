@@ -367,3 +367,34 @@ def test_a_compressed_image_that_does_not_fit_its_shape_is_not_read():
     ):
         with pytest.raises(CodecError):
             decode(blob(bad_frame, shape))
+
+
+def test_writes_behind_are_on_disk_after_flush_and_a_failing_one_is_counted(tmp_path):
+    disk = DiskCache(tmp_path / "c")
+    values = {f"{k:064x}": np.full(1000, k, dtype=np.float64) for k in range(20)}
+    for key, value in values.items():
+        disk.put_later(key, value)
+    disk.flush()
+    other = DiskCache(tmp_path / "c")  # another process's view: the files themselves
+    for key, value in values.items():
+        assert np.array_equal(other.get(key), value)
+    assert disk.written == 20 and disk.write_errors == 0
+
+    (tmp_path / "a_file").write_text("x")
+    broken = DiskCache(tmp_path / "a_file" / "c")  # its folder cannot be made
+    broken.put_later("ab" * 32, np.zeros(3))
+    broken.flush()  # does not raise: the cache only saves work
+    assert broken.write_errors == 1 and broken.written == 0
+
+
+def test_a_run_writing_behind_stores_what_it_computed(tmp_path, registry):
+    g = Graph(registry)
+    g.add("test.source", "s", value=3.0)
+    g.add("test.add", "a", k=1.0)
+    g.connect("s.out", "a.a")
+    disk = DiskCache(tmp_path / "c")
+    ev = Evaluator(g, disk=disk, write_behind=True)
+    assert ev.evaluate().ok
+    disk.flush()
+    again = Evaluator(g, disk=DiskCache(tmp_path / "c")).evaluate()
+    assert again.ok and all(st.cached == "disk" for st in again.stats.values())

@@ -162,6 +162,27 @@ def test_the_editor_refuses_a_missing_or_broken_file_in_one_line_exit_2(run_cli,
     assert not (tmp_path / "shot.png").exists()
 
 
+def test_the_editors_cache_options_are_run_s(run_cli, tmp_path):
+    shot = tmp_path / "shot.png"
+    res = run_cli("editor", "--screenshot", shot, "--cache-size", "5XB", QT_QPA_PLATFORM="offscreen")
+    assert res.returncode == 2 and res.stderr.strip().startswith("hairgraph: --cache-size: '5XB' is not a size")
+    (tmp_path / "a_file").write_text("x")
+    res = run_cli("editor", "--screenshot", shot, "--cache", tmp_path / "a_file", QT_QPA_PLATFORM="offscreen")
+    assert res.returncode == 2 and "--cache names a file, not a folder" in res.stderr
+    res = run_cli("editor", "--no-cache", "--cache", tmp_path, QT_QPA_PLATFORM="offscreen")
+    assert res.returncode == 2 and "not allowed with argument" in res.stderr  # argparse: one or the other
+    assert not shot.exists()
+
+
+def test_a_cache_that_cannot_be_written_is_a_warning_not_a_failure(run_cli, registry, tmp_path):
+    p = _graph_file(registry, tmp_path)
+    (tmp_path / "a_file").write_text("x")
+    res = run_cli("run", p, "--out", tmp_path / "out", "--cache", tmp_path / "a_file" / "cache", "--quiet")
+    assert res.returncode == 0, res.stderr
+    assert "results could not be stored in the cache" in res.stderr
+    assert (tmp_path / "out" / "report.json").exists()
+
+
 def test_run_options_are_checked_before_anything_is_made(run_cli, registry, tmp_path):
     p = _graph_file(registry, tmp_path)
     for flag in ("--workers", "--node-threads"):

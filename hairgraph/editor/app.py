@@ -113,8 +113,15 @@ class MainWindow(QMainWindow):
     auto_eval = _delegated("live", "auto_eval", settable=True)
 
     def __init__(
-        self, registry=None, settings: QSettings | None = None, recovery_dir: Path | None = None, auto_eval=True
+        self,
+        registry=None,
+        settings: QSettings | None = None,
+        recovery_dir: Path | None = None,
+        auto_eval=True,
+        disk=None,
     ):
+        """disk: a ``DiskCache`` the evaluations read and fill, as ``hairgraph run``
+        does (``hairgraph editor`` passes the user's); None: results in memory only."""
         super().__init__()
         install_qt_message_filter()
         settings = settings or QSettings("hairgraph", "editor")
@@ -129,7 +136,7 @@ class MainWindow(QMainWindow):
         self.setCentralWidget(self.view)
         self.panel = ParamPanel(self.doc)
         self._docks()
-        self.live = LiveEvaluation(self.doc, self.frame_viewer, auto_eval, self)
+        self.live = LiveEvaluation(self.doc, self.frame_viewer, auto_eval, self, disk=disk)
         # the key frame under the sketch in the key-frame view is drawn first too
         self.live.also_shown = lambda: self.keyframe_viewer.shown_frames() if self.d_key.isVisible() else ()
         self._actions()
@@ -648,7 +655,7 @@ def run(args) -> int:
         why = "is a folder, not a file" if Path(args.file).is_dir() else "no such file"
         sys.stderr.write(f"hairgraph: {args.file}: {why}\n")
         return 2
-    win = MainWindow()
+    win = MainWindow(disk=getattr(args, "disk_cache", None))
     if shot:
         win.resize(1920, 1200)  # room for the canvas and every viewer in one picture
     if args.file and not win.documents.open_file(args.file, confirm=False, offer_recovery=not shot):

@@ -1,7 +1,8 @@
 """``hairgraph bench editor``: the animator's loop, from an edit to the frame on screen.
 
 This module owns the figures the editor's frame-first evaluation is for: with a copy
-of wind_demo open in the editor (offscreen) and frame 30 in the frame viewer, the time
+of wind_demo open in the editor (offscreen, with a disk cache of its own, as
+``hairgraph editor`` has the user's) and frame 30 in the frame viewer, the time
 from an edit to that frame being redrawn in the viewer (``frames_shown``, after the
 viewers refreshed and the events were processed; the key-frame view's key frame, frame
 0, is drawn in the same first pass, under its sketch), against its peer measured in the
@@ -10,6 +11,9 @@ frame before frames were evaluated first. Three edits, the animator's three: cha
 ``timeline.transition``'s c; moving the tip of a stroke of the key sketch at frame 32
 and saving the sketch file (as the sketch tool does); moving the key camera. Medians
 over repeats, each edit to another value, so every repeat recomputes what it changes.
+And opening wind_demo after a run filled the disk cache: the time to the viewed frame
+and to the whole shot in a window sharing that cache, against a window keeping its
+results in memory only.
 """
 
 from __future__ import annotations
@@ -41,6 +45,50 @@ def _edit(w, kind: str, i: int, graph_dir: Path, start: dict) -> None:
         w.graph.set("camera.position", [x + 0.004 * (i + 1), y, z])
 
 
+def _open_after_run(app, path: Path, tmp: Path, repeats: int) -> dict[str, list[float]]:
+    """Opening ``path`` in a new window, from the call to the viewed frame (frame 0) on
+    screen and to the whole shot: after a run filled a disk cache that the window shares
+    (as ``hairgraph editor`` shares ``hairgraph run``'s), against a window keeping its
+    results in memory only (the editor before it shared the cache), alternately."""
+    from PySide6.QtCore import QEventLoop, QSettings, QTimer
+
+    from hairgraph.cache import DiskCache
+    from hairgraph.evaluate import Evaluator
+    from hairgraph.fileformat import load
+
+    from .app import MainWindow
+
+    cache = tmp / "disk-cache"
+    if Evaluator(load(path), disk=DiskCache(cache), out_dir=tmp / "out").evaluate().errors:
+        raise RuntimeError("wind_demo did not run")
+    times: dict[str, list[float]] = {}
+    for i in range(max(1, int(repeats))):
+        for name, disk in (("open_after_run", DiskCache(cache)), ("open_memory_only", None)):
+            settings = QSettings(str(tmp / f"open-{i}-{name}.ini"), QSettings.IniFormat)
+            w = MainWindow(settings=settings, recovery_dir=tmp / "recovery", auto_eval=False, disk=disk)
+            w.show()
+            try:
+                loop, marks = QEventLoop(), {}
+                w.frames_shown.connect(lambda _f, m=marks: m.setdefault("shown", time.perf_counter()))
+                w.frames_shown.connect(loop.quit)
+                QTimer.singleShot(600_000, loop.quit)
+                t0 = time.perf_counter()
+                if not w.open_file(path, confirm=False, offer_recovery=False):
+                    raise RuntimeError(f"cannot open {path}")
+                w.evaluate_now()
+                loop.exec()
+                app.processEvents()  # the repaint of the viewer
+                shown = marks.get("shown", time.perf_counter()) - t0
+                if w.wait_for_evaluation(1800) != "ok":
+                    raise RuntimeError(f"wind_demo did not evaluate in the editor ({name})")
+                times.setdefault(f"{name}_to_viewed_frame", []).append(shown)
+                times.setdefault(f"{name}_to_whole_shot", []).append(time.perf_counter() - t0)
+            finally:
+                w.worker.stop()
+                w.close()
+    return times
+
+
 def run_editor_bench(repeats: int = 3) -> dict:
     """docs/CONTRACTS.md's benchmark object for ``hairgraph bench editor``."""
     os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")
@@ -50,6 +98,7 @@ def run_editor_bench(repeats: int = 3) -> dict:
     from PySide6.QtWidgets import QApplication
 
     import hairgraph.bench
+    from hairgraph.cache import DiskCache
 
     from .app import MainWindow
 
@@ -66,7 +115,11 @@ def run_editor_bench(repeats: int = 3) -> dict:
         shutil.copytree(shipped, graph_dir)
         path = graph_dir / "wind_demo.hgraph"
         settings = QSettings(str(Path(tmp) / "settings.ini"), QSettings.IniFormat)
-        w = MainWindow(settings=settings, recovery_dir=Path(tmp) / "recovery", auto_eval=False)
+        # with a disk cache of its own, as ``hairgraph editor`` has the user's: the edits
+        # pay for storing what they make
+        w = MainWindow(
+            settings=settings, recovery_dir=Path(tmp) / "recovery", auto_eval=False, disk=DiskCache(Path(tmp) / "edits")
+        )
         w.show()
         try:
             assert w.open_file(path, confirm=False, offer_recovery=False)
@@ -107,6 +160,7 @@ def run_editor_bench(repeats: int = 3) -> dict:
         finally:
             w.worker.stop()
             w.close()
+        opens = _open_after_run(app, path, Path(tmp), repeats)
     results, ratios = {}, {}
     for kind in EDITS:
         first, whole = statistics.median(firsts[kind]), statistics.median(wholes[kind])
@@ -114,6 +168,13 @@ def run_editor_bench(repeats: int = 3) -> dict:
         results[f"{kind}_to_viewed_frame"] = {"seconds": first, "rate": 1.0 / first, "unit": "edits/s", "repeats": n}
         results[f"{kind}_to_whole_shot"] = {"seconds": whole, "rate": 1.0 / whole, "unit": "edits/s", "repeats": n}
         ratios[f"{kind}_to_whole_shot/{kind}_to_viewed_frame"] = whole / first
+    for name, samples in opens.items():
+        t = statistics.median(samples)
+        results[name] = {"seconds": t, "rate": 1.0 / t, "unit": "opens/s", "repeats": len(samples)}
+    for what in ("viewed_frame", "whole_shot"):
+        ratios[f"open_memory_only_to_{what}/open_after_run_to_{what}"] = (
+            results[f"open_memory_only_to_{what}"]["seconds"] / results[f"open_after_run_to_{what}"]["seconds"]
+        )
     return {
         "bench": "editor",
         "machine": hairgraph.bench.machine_info(),
@@ -128,5 +189,7 @@ def run_editor_bench(repeats: int = 3) -> dict:
                 "edit_sketch": f"the tip of a stroke of {EDITED_SKETCH} (key frame 32) 4 px further right per repeat",
                 "move_camera": "camera.key position 4 mm further right per repeat",
             },
+            "opens": "wind_demo opened in a new window after a run filled the disk cache it shares, "
+            "against a window with its results in memory only, alternately",
         },
     }

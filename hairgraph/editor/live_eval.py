@@ -35,7 +35,7 @@ class LiveEvaluation(QObject):
     status = Signal(str)  # the status-bar line
     running = Signal(bool)  # a job was submitted (True), or the current one ended (False)
 
-    def __init__(self, doc, frame_viewer, auto_eval: bool = True, parent=None):
+    def __init__(self, doc, frame_viewer, auto_eval: bool = True, parent=None, disk=None):
         super().__init__(parent)
         self.doc = doc
         self.frame_viewer = frame_viewer
@@ -53,7 +53,7 @@ class LiveEvaluation(QObject):
         # the worker's busy(): a job served from memory ends before its end is delivered.
         self._job_pending = False
 
-        self.worker = EvalThread(self)
+        self.worker = EvalThread(self, disk=disk)  # disk: a DiskCache shared with runs, or None
         self.worker.node_event.connect(self._on_node_event)
         self.worker.job_done.connect(self._on_job_done)
         self.worker.job_partial.connect(self._on_job_partial)

@@ -114,6 +114,8 @@ class EvalThread(QThread):
         # A QThread destroyed while its thread runs takes the process down: wait for the
         # running node to reach its next cancellation point, which takes seconds at most.
         self.wait(120_000)
+        if self.disk is not None:
+            self.disk.flush()  # what the session made, stored before the window goes
 
     # the worker thread ----------------------------------------------------------------
     def run(self):
@@ -130,7 +132,8 @@ class EvalThread(QThread):
             graph, targets, gen, out_dir, first_frames = job
             with self._lock:
                 self._cancel.clear()
-                ev = Evaluator(graph, memory=self.memory, disk=self.disk, out_dir=out_dir)
+                # write-behind: the frame in view does not wait for what it made to be stored
+                ev = Evaluator(graph, memory=self.memory, disk=self.disk, out_dir=out_dir, write_behind=True)
                 self._evaluator = ev
                 self._current = gen
             ev.subscribe(lambda event, info, gen=gen: self._relay(gen, event, info))

@@ -138,6 +138,32 @@ def test_save_and_reopen_identical(make_window, test_registry, qtbot, tmp_path):
     assert str(path.resolve()) in w2.documents.recent_files()
 
 
+def test_windows_sharing_a_disk_cache_reuse_each_others_results(make_window, test_registry, qtbot, tmp_path):
+    """As ``hairgraph editor`` shares ``hairgraph run``'s cache: a graph opened again, in
+    another window (another process, for a user), computes nothing."""
+    from hairgraph.cache import DiskCache
+
+    w = make_window(test_registry, disk=DiskCache(tmp_path / "cache"))
+    src, add, src2 = _build(qtbot, w)
+    assert w.wait_for_evaluation(20) == "ok"
+    assert w.outputs[add]["out"] == 2.0  # computed over the jobs the building started
+    path = tmp_path / "g.hgraph"
+    assert w.save_to(path)
+    w.worker.disk.flush()  # stored behind the evaluation: on disk once flushed (or the window closed)
+
+    again = make_window(test_registry, disk=DiskCache(tmp_path / "cache"), auto_eval=False)  # one job: ours
+    assert again.open_file(path, confirm=False, offer_recovery=False)
+    again.evaluate_now()
+    assert again.wait_for_evaluation(20) == "ok"
+    assert again.last_computed == [] and again.outputs[add]["out"] == 2.0
+
+    alone = make_window(test_registry, auto_eval=False)  # memory only: computes its own
+    assert alone.open_file(path, confirm=False, offer_recovery=False)
+    alone.evaluate_now()
+    assert alone.wait_for_evaluation(20) == "ok"
+    assert sorted(alone.last_computed) == sorted([src, add, src2])
+
+
 def test_cancel_long_evaluation(make_window, test_registry, qtbot):
     w = make_window(test_registry)
     slow = w.add_node("test.slow", (0, 0), {"seconds": 30.0})
