@@ -363,11 +363,7 @@ def _mb(n: int) -> str:
 
 
 def cmd_cache(args) -> int:
-    from .cache import DiskCache
-
-    disk = DiskCache(args.cache, limit_bytes=_cache_size(args))
-    if disk.root.exists() and not disk.root.is_dir():
-        raise InputError("--cache names a file, not a folder", file=str(disk.root))
+    disk = _disk_cache(args)
     if args.action == "info":
         info = disk.info()
         if args.json:

@@ -112,7 +112,7 @@ def _zstd_unpack(packed: np.ndarray, shape) -> np.ndarray:
             raise ValueError(f"negative shape {shape}")
         out = np.empty(shape, dtype=np.uint8)
         # decoded straight into the array: never more bytes than the shape holds
-        got = imagecodecs.zstd_decode(np.ascontiguousarray(packed, dtype=np.uint8).tobytes(), out=out.reshape(-1))
+        got = imagecodecs.zstd_decode(np.ascontiguousarray(packed, dtype=np.uint8), out=out.reshape(-1))
     except Exception as e:  # no Zstandard here, a damaged frame, a bad shape: all "not ours"
         raise CodecError(f"unreadable compressed array: {e}") from None
     if len(got) != out.size:

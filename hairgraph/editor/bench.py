@@ -45,12 +45,42 @@ def _edit(w, kind: str, i: int, graph_dir: Path, start: dict) -> None:
         w.graph.set("camera.position", [x + 0.004 * (i + 1), y, z])
 
 
+def _shown_after(app, w, act) -> tuple[float, float, str]:
+    """(seconds to the frames evaluated first on screen in window ``w``, seconds to the
+    whole shot, the evaluation's status), from calling ``act()``: an edit or an open,
+    after which the evaluation starts."""
+    from PySide6.QtCore import QEventLoop, QTimer
+
+    marks: dict[str, float] = {}
+    loop = QEventLoop()
+
+    def mark(_frames) -> None:
+        marks.setdefault("shown", time.perf_counter())
+
+    w.frames_shown.connect(mark)
+    w.frames_shown.connect(loop.quit)
+    QTimer.singleShot(600_000, loop.quit)
+    t0 = time.perf_counter()
+    try:
+        act()
+        w.evaluate_now()
+        if "shown" not in marks:
+            loop.exec()
+        app.processEvents()  # the repaint of the viewer
+    finally:
+        w.frames_shown.disconnect(mark)
+        w.frames_shown.disconnect(loop.quit)
+    shown = marks.get("shown", time.perf_counter()) - t0
+    status = w.wait_for_evaluation(1800)
+    return shown, time.perf_counter() - t0, status
+
+
 def _open_after_run(app, path: Path, tmp: Path, repeats: int) -> dict[str, list[float]]:
     """Opening ``path`` in a new window, from the call to the viewed frame (frame 0) on
     screen and to the whole shot: after a run filled a disk cache that the window shares
     (as ``hairgraph editor`` shares ``hairgraph run``'s), against a window keeping its
     results in memory only (the editor before it shared the cache), alternately."""
-    from PySide6.QtCore import QEventLoop, QSettings, QTimer
+    from PySide6.QtCore import QSettings
 
     from hairgraph.cache import DiskCache
     from hairgraph.evaluate import Evaluator
@@ -68,21 +98,16 @@ def _open_after_run(app, path: Path, tmp: Path, repeats: int) -> dict[str, list[
             w = MainWindow(settings=settings, recovery_dir=tmp / "recovery", auto_eval=False, disk=disk)
             w.show()
             try:
-                loop, marks = QEventLoop(), {}
-                w.frames_shown.connect(lambda _f, m=marks: m.setdefault("shown", time.perf_counter()))
-                w.frames_shown.connect(loop.quit)
-                QTimer.singleShot(600_000, loop.quit)
-                t0 = time.perf_counter()
-                if not w.open_file(path, confirm=False, offer_recovery=False):
-                    raise RuntimeError(f"cannot open {path}")
-                w.evaluate_now()
-                loop.exec()
-                app.processEvents()  # the repaint of the viewer
-                shown = marks.get("shown", time.perf_counter()) - t0
-                if w.wait_for_evaluation(1800) != "ok":
-                    raise RuntimeError(f"wind_demo did not evaluate in the editor ({name})")
+
+                def open_it(w=w) -> None:
+                    if not w.open_file(path, confirm=False, offer_recovery=False):
+                        raise RuntimeError(f"cannot open {path}")
+
+                shown, whole, status = _shown_after(app, w, open_it)
+                if status != "ok":
+                    raise RuntimeError(f"wind_demo did not evaluate in the editor ({name}): {status}")
                 times.setdefault(f"{name}_to_viewed_frame", []).append(shown)
-                times.setdefault(f"{name}_to_whole_shot", []).append(time.perf_counter() - t0)
+                times.setdefault(f"{name}_to_whole_shot", []).append(whole)
             finally:
                 w.worker.stop()
                 w.close()
@@ -94,7 +119,7 @@ def run_editor_bench(repeats: int = 3) -> dict:
     os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")
     os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
     os.environ.setdefault("HAIRGRAPH_EDITOR_QUIET", "1")
-    from PySide6.QtCore import QEventLoop, QSettings, QTimer
+    from PySide6.QtCore import QSettings
     from PySide6.QtWidgets import QApplication
 
     import hairgraph.bench
@@ -133,8 +158,6 @@ def run_editor_bench(repeats: int = 3) -> dict:
             w.frame_viewer.slider.setValue(VIEWED_FRAME)
             firsts: dict[str, list[float]] = {k: [] for k in EDITS}
             wholes: dict[str, list[float]] = {k: [] for k in EDITS}
-            marks: dict[str, float] = {}
-            w.frames_shown.connect(lambda _f: marks.setdefault("shown", time.perf_counter()))
             start = {
                 "c": float(w.graph.get("transition.c")),
                 "sketch": json.loads((graph_dir / EDITED_SKETCH).read_text()),
@@ -142,21 +165,11 @@ def run_editor_bench(repeats: int = 3) -> dict:
             }
             for i in range(max(1, int(repeats))):
                 for kind in EDITS:
-                    marks.clear()
-                    t0 = time.perf_counter()
-                    _edit(w, kind, i, graph_dir, start)
-                    w.evaluate_now()
-                    loop = QEventLoop()
-                    w.frames_shown.connect(loop.quit)
-                    QTimer.singleShot(600_000, loop.quit)
-                    loop.exec()
-                    w.frames_shown.disconnect(loop.quit)
-                    app.processEvents()  # the repaint of the viewer
-                    firsts[kind].append(marks.get("shown", time.perf_counter()) - t0)
-                    status = w.wait_for_evaluation(1800)
+                    shown, whole, status = _shown_after(app, w, lambda k=kind, n=i: _edit(w, k, n, graph_dir, start))
                     if status != "ok":
                         raise RuntimeError(f"wind_demo did not re-evaluate in the editor after {kind}: {status}")
-                    wholes[kind].append(time.perf_counter() - t0)
+                    firsts[kind].append(shown)
+                    wholes[kind].append(whole)
         finally:
             w.worker.stop()
             w.close()
