@@ -387,9 +387,21 @@ def cmd_editor(args) -> int:
         raise InputError(
             "the node editor is not part of this version (it needs PySide6 and hairgraph.editor)"
         ) from None
-    args.disk_cache = _disk_cache(args)
-    if args.disk_cache is not None:
-        args.disk_cache.sweep_temporaries()
+    disk = _disk_cache(args)
+    if disk is not None:
+        try:  # said once here, rather than each result failing to be stored unseen
+            disk.root.mkdir(parents=True, exist_ok=True)
+            if not os.access(disk.root, os.W_OK):
+                raise PermissionError("no write permission")
+        except OSError as e:
+            sys.stderr.write(
+                f"hairgraph: warning: the disk cache {disk.root} cannot be written ({e.strerror or e}): "
+                "the editor keeps its results in memory only\n"
+            )
+            disk = None
+    if disk is not None:
+        disk.sweep_temporaries()
+    args.disk_cache = disk
     return editor_main(args)
 
 

@@ -172,6 +172,12 @@ def test_the_editors_cache_options_are_run_s(run_cli, tmp_path):
     res = run_cli("editor", "--no-cache", "--cache", tmp_path, QT_QPA_PLATFORM="offscreen")
     assert res.returncode == 2 and "not allowed with argument" in res.stderr  # argparse: one or the other
     assert not shot.exists()
+    # a cache that cannot be made: said once, and the editor goes on with memory only
+    res = run_cli(
+        "editor", "--screenshot", shot, "--cache", tmp_path / "a_file" / "c", QT_QPA_PLATFORM="offscreen", timeout=300
+    )
+    assert res.returncode == 0, res.stderr
+    assert "cannot be written" in res.stderr and "memory only" in res.stderr and shot.exists()
 
 
 def test_a_cache_that_cannot_be_written_is_a_warning_not_a_failure(run_cli, registry, tmp_path):
