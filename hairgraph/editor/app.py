@@ -658,11 +658,12 @@ def run(args) -> int:
     win = MainWindow(disk=getattr(args, "disk_cache", None))
     if shot:
         win.resize(1920, 1200)  # room for the canvas and every viewer in one picture
-    if args.file and not win.documents.open_file(args.file, confirm=False, offer_recovery=not shot):
-        why = win.documents.open_error or f"cannot open {args.file}"
-        sys.stderr.write(f"hairgraph: {why}\n")
-        win.live.stop()  # the evaluation thread ends before the process does
-        return 2
+    if args.file:
+        if not win.documents.open_file(args.file, confirm=False, offer_recovery=not shot):
+            why = win.documents.open_error or f"cannot open {args.file}"
+            sys.stderr.write(f"hairgraph: {why}\n")
+            win.live.stop()  # the evaluation thread ends before the process does
+            return 2
     elif not shot:
         win.documents.maybe_recover(None)
     win.show()
