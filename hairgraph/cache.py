@@ -177,7 +177,7 @@ class DiskCache:
         self.evicted = 0  # entries this instance deleted to stay under the limit
         self.written = 0  # entries this instance wrote
         self.written_bytes = 0  # and their bytes on disk
-        self.write_errors = 0  # writes queued by put_later that failed (a full disk...)
+        self.write_errors = 0  # writes that failed (a full disk, no permission...)
         self._tally = threading.Lock()  # nodes computing at once write from their threads
         self._writer = None  # put_later's thread, made on first use
         self._pending: list = []  # its writes not yet waited for by flush
@@ -225,7 +225,9 @@ class DiskCache:
             return None
 
     def put(self, key: str, value: Any) -> bool:
-        """Store ``value``; False (and nothing written) if it cannot be encoded."""
+        """Store ``value``; False (and nothing written) if it cannot be encoded, or
+        cannot be written (a full disk, no permission: counted in ``write_errors``, not
+        raised, as the cache only saves work)."""
         try:
             payload = data.encode(value)
         except data.CodecError:
@@ -234,9 +236,14 @@ class DiskCache:
         if size > self.limit:
             return False  # bigger than the whole cache: keep it out rather than flush everything
         p = self._path(key)
-        p.parent.mkdir(parents=True, exist_ok=True)
         header = _HEADER.pack(MAGIC, hashlib.sha256(payload).digest(), len(payload))
-        atomic_write_bytes(p, header + payload)
+        try:
+            p.parent.mkdir(parents=True, exist_ok=True)
+            atomic_write_bytes(p, header + payload)
+        except OSError:
+            with self._tally:
+                self.write_errors += 1
+            return False
         with self._tally:
             self.written += 1
             self.written_bytes += size

@@ -385,6 +385,17 @@ def test_writes_behind_are_on_disk_after_flush_and_a_failing_one_is_counted(tmp_
     broken.put_later("ab" * 32, np.zeros(3))
     broken.flush()  # does not raise: the cache only saves work
     assert broken.write_errors == 1 and broken.written == 0
+    assert broken.put("cd" * 32, np.zeros(3)) is False  # nor does a write made at once
+    assert broken.write_errors == 2
+
+
+def test_a_cache_that_cannot_be_written_does_not_fail_an_evaluation(tmp_path, registry):
+    g = Graph(registry)
+    g.add("test.source", "s", value=3.0)
+    (tmp_path / "a_file").write_text("x")
+    disk = DiskCache(tmp_path / "a_file" / "c")
+    res = Evaluator(g, disk=disk).evaluate()
+    assert res.ok and res.values[("s", "out")] == 3.0 and disk.write_errors == 1
 
 
 def test_a_run_writing_behind_stores_what_it_computed(tmp_path, registry):
