@@ -214,3 +214,31 @@ def test_changing_c_keeps_the_drawings_it_does_not_change():
     res = ev.evaluate(["toon.frames"])
     assert res.ok
     assert res.stats["toon"].pieces["reused"] >= 4  # at least the four key frames
+
+
+def test_changing_c_rewrites_only_the_exported_frames_it_changes(tmp_path):
+    """The exporters keep what they make from a drawing (under the toon's key for it, or
+    the digest of its poses): after a change of c the drawings the toon kept are neither
+    encoded again nor their files rewritten."""
+    import os
+
+    g = _small_wind_demo()
+    ev = Evaluator(g, out_dir=tmp_path)
+    first = ev.evaluate(["frames", "svg", "toon.frames"])
+    assert first.ok
+    written = {ext: sorted(tmp_path.rglob(f"*.{ext}")) for ext in ("png", "svg")}
+    for f in written["png"] + written["svg"]:
+        os.utime(f, ns=(1_000_000_000, 1_000_000_000))
+    g.set("transition.c", float(g.get("transition.c")) * 0.5)
+    res = ev.evaluate(["frames", "svg", "toon.frames"])
+    assert res.ok
+    kept = res.stats["toon"].pieces["reused"]
+    assert kept >= 4  # at least the four key frames
+    assert res.stats["frames"].pieces == {"reused": kept, "computed": res.stats["toon"].pieces["computed"]}
+    assert res.stats["svg"].pieces["reused"] == kept
+    before, after = first.values[("toon", "frames")], res.values[("toon", "frames")]
+    same = set(before.image_keys) & set(after.image_keys)
+    frames_kept = sum(after.image_keys[i] in same for i in after.frame_image)
+    for ext in ("png", "svg"):
+        untouched = [f for f in written[ext] if os.stat(f).st_mtime_ns == 1_000_000_000]
+        assert len(untouched) == frames_kept, ext

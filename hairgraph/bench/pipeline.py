@@ -145,7 +145,8 @@ def _render_seconds(graph, res) -> float:
 def bench_graph(repeats: int) -> tuple[dict, dict, dict]:
     """wind_demo (graphs/, beside the package in a checkout): cold (memory cache only),
     unchanged, after changing c (and after changing it again computing one node at a
-    time, ``node_threads=1``), a cold run of ``--frames 10-19`` (its render against the
+    time, ``node_threads=1``), the cold run and the change of c without the exports (the
+    drawings alone, as the editor evaluates the shot), a cold run of ``--frames 10-19`` (its render against the
     whole shot's), and the bytes a cold run writes to an empty disk cache."""
     import hairgraph
     from hairgraph.cache import DiskCache
@@ -155,6 +156,7 @@ def bench_graph(repeats: int) -> tuple[dict, dict, dict]:
     if not path.exists():
         raise RuntimeError(f"{path} is not here: the pipeline benchmark runs in a checkout of hairgraph")
     colds, recache, rechange, part_runs, renders, part_renders = [], [], [], [], [], []
+    drawn_colds, drawn_changes = [], []
     cold_cpu, change_cpu, change_nodes, rechange_one = [], [], {}, []
     recomputed = []
     frames = None
@@ -191,6 +193,20 @@ def bench_graph(repeats: int) -> tuple[dict, dict, dict]:
         rechange_one.append(time.perf_counter() - t0)
         ev.node_threads = threads
 
+        # The same cold run and change of c without the exports (the nodes that write
+        # files), as the editor evaluates the shot: how much of the ratio is the drawings'
+        # and how much the files'.
+        g = hairgraph.load(path)
+        drawn = sorted(nid for nid, n in g.nodes.items() if not n.type.side_effect)
+        ev = Evaluator(g, out_dir=out.name)
+        t0 = time.perf_counter()
+        ev.evaluate(targets=drawn)
+        drawn_colds.append(time.perf_counter() - t0)
+        g.set("transition.c", float(g.get("transition.c")) * 0.5)
+        t0 = time.perf_counter()
+        ev.evaluate(targets=drawn)
+        drawn_changes.append(time.perf_counter() - t0)
+
         g = hairgraph.load(path)
         ev = Evaluator(g, out_dir=out.name)  # cold again: nothing of the whole run to reuse
         t0 = time.perf_counter()
@@ -208,12 +224,15 @@ def bench_graph(repeats: int) -> tuple[dict, dict, dict]:
     med = statistics.median
     cold, cache, change, part = (med(x) for x in (colds, recache, rechange, part_runs))
     render, part_render = med(renders), med(part_renders)
+    drawn_cold, drawn_change = med(drawn_colds), med(drawn_changes)
     n_part = len(range(10, 20))
     results = {
         "wind_demo_cold": _entry(cold, frames, "frames/s", repeats),
         "wind_demo_rerun_cached": _entry(cache, frames, "frames/s", repeats),
         "wind_demo_rerun_changed_c": _entry(change, frames, "frames/s", repeats),
         "wind_demo_rerun_changed_c_one_node_thread": _entry(med(rechange_one), frames, "frames/s", repeats),
+        "wind_demo_without_exports_cold": _entry(drawn_cold, frames, "frames/s", repeats),
+        "wind_demo_without_exports_rerun_changed_c": _entry(drawn_change, frames, "frames/s", repeats),
         "wind_demo_frames_10_19_cold": _entry(part, n_part, "frames/s", repeats),
         "wind_demo_render_all_frames": _entry(render, frames, "frames/s", repeats),
         "wind_demo_render_frames_10_19": _entry(part_render, n_part, "frames/s", repeats),
@@ -223,6 +242,8 @@ def bench_graph(repeats: int) -> tuple[dict, dict, dict]:
         "wind_demo_cold/wind_demo_rerun_changed_c": cold / change,
         "wind_demo_rerun_changed_c/wind_demo_cold": change / cold,  # the issue's bound: <= 0.30
         "wind_demo_rerun_changed_c/wind_demo_rerun_changed_c_one_node_thread": change / med(rechange_one),
+        # the drawings alone, no file written: what the ratio would be if the exports cost nothing
+        "wind_demo_without_exports_rerun_changed_c/wind_demo_without_exports_cold": drawn_change / drawn_cold,
         "wind_demo_cold/wind_demo_rerun_cached": cold / max(cache, 1e-9),
         "render_frames_10_19/render_all_frames": part_render / render,  # the issue's bound: <= 0.25
     }

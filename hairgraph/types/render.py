@@ -77,11 +77,16 @@ class Frames:
     frame_image: (T,) int32, index into ``images`` of the image frame t shows; -1 for a
         frame not rendered (an evaluation that asked for other frames)
     fps: frames per second of the shot
+    image_keys: (D,) str or None, a content key of each drawing (the digest of everything
+        it is made of, from the renderer's cache), so that work made from a drawing (an
+        encoded PNG) can be kept and found again without hashing its pixels; None where
+        the renderer gave none
     """
 
     images: np.ndarray
     frame_image: np.ndarray
     fps: float = 24.0
+    image_keys: tuple | None = None
 
     @property
     def n_frames(self) -> int:

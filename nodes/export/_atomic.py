@@ -33,13 +33,30 @@ def atomic_path(target: Path) -> Iterator[Path]:
         raise
 
 
-def write_bytes(target: Path, data: bytes) -> None:
-    """Write ``data`` to ``target`` atomically."""
+def holds(target: Path, data: bytes) -> bool:
+    """Whether the file ``target`` exists and holds exactly ``data``."""
+    try:
+        if os.stat(target).st_size != len(data):
+            return False
+        with open(target, "rb") as f:
+            return f.read(len(data) + 1) == data
+    except OSError:  # missing, a folder, unreadable: it is written (and fails there if it must)
+        return False
+
+
+def write_bytes(target: Path, data: bytes) -> bool:
+    """Write ``data`` to ``target`` atomically, unless ``target`` already holds exactly
+    ``data``: then it is left as it is, its modification time too, so a re-run after an
+    edit touches only the frames that changed (and a sync or a compositor watching the
+    folder sees only those). Returns whether the file was written."""
+    if holds(target, data):
+        return False
     with atomic_path(target) as tmp:
         with open(tmp, "wb") as f:
             f.write(data)
             f.flush()
             os.fsync(f.fileno())
+    return True
 
 
 def numbered(pattern: str, number: int, param: str = "pattern") -> str:

@@ -21,6 +21,7 @@ from hairgraph.types import Animation, Camera, HeadMesh
 from hairgraph.types.animation import CameraError
 
 from ..common.clip_planes import Z_NEAR
+from ..common.digest import digest
 from ._atomic import numbered, write_bytes
 
 
@@ -121,7 +122,9 @@ class ExportSvg:
 
     The camera is the Animation's per-frame camera over a ``width`` x ``height`` page
     (vertical field of view kept, as render.toon does); a held frame repeats its drawing.
-    An evaluation of some frames only (``run --frames``) writes just those files.
+    A file that already holds the frame's document is left as it is, so a re-run after
+    an edit rewrites only the frames that changed. An evaluation of some frames only
+    (``run --frames``) writes just those files.
     """
 
     animation = In(Animation, doc="the shot")
@@ -162,6 +165,9 @@ class ExportSvg:
         colours = {"fill": _hex(fill), "stroke": _hex(stroke), "head_fill": _hex(head_fill)}
         page = {"width": width, "height": height, "stroke_width": stroke_width, **colours}
         silhouette: dict = {}  # the head's outline for the last pose and camera: one hull while they stay
+        # Each drawing's document is kept in the cache under the digest of what it is made
+        # of, so a drawing an edit left as it was is not made again.
+        shared = digest(page, tuple(animation.lock_ids), None if head is None else head.vertices, prefix=b"svg-doc|")
         doc, last = b"", None
         # The files are written (and synced) on two threads while the next documents are
         # made: a sync waits on the disk, not on the CPU.
@@ -172,7 +178,7 @@ class ExportSvg:
                 ctx.progress(j / max(len(wanted), 1), names[j])
                 d = int(animation.drawing[t])
                 if d != last:
-                    doc, last = _drawing_document(animation, head, b, d, silhouette, page), d
+                    doc, last = _kept_document(ctx, shared, animation, head, b, d, silhouette, page), d
                 writes.append(pool.submit(write_bytes, target, doc))
             for w in writes:
                 w.result()  # a failed write raises here
@@ -180,6 +186,21 @@ class ExportSvg:
             pool.shutdown(wait=True, cancel_futures=True)  # the writes not yet started are dropped
         ctx.progress(1.0)
         return {"files": names}
+
+
+def _kept_document(ctx, shared: str, animation: Animation, head, boundary, d: int, silhouette: dict, page) -> bytes:
+    """Drawing ``d``'s SVG (``_drawing_document``), from the cache when an earlier run
+    made it from the same boundary, camera and head pose (``shared``: the page, the
+    lock ids and the head), else made now and kept."""
+    camera = animation.camera.camera(d, page["width"], page["height"])
+    pose = None if head is None else np.asarray(animation.head_pose[d], dtype=np.float64)
+    key = digest(shared, np.asarray(boundary[d]), camera, pose, prefix=b"svg-drawing|")
+    kept = ctx.lookup_piece(key)
+    if kept is not None:
+        return kept.tobytes()
+    doc = _drawing_document(animation, head, boundary, d, silhouette, page)
+    ctx.store_piece(key, np.frombuffer(doc, np.uint8))
+    return doc
 
 
 def _drawing_document(animation: Animation, head, boundary: np.ndarray, d: int, silhouette: dict, page: dict) -> bytes:

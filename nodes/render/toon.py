@@ -396,7 +396,13 @@ class Toon:
                 )
             else:
                 ctx.map(render_chunk, jobs, label="drawings", message=message, on_result=keep)
-        return {"frames": Frames(images=stacked, frame_image=frame_image.astype(np.int32), fps=float(animation.fps))}
+        frames = Frames(
+            images=stacked,
+            frame_image=frame_image.astype(np.int32),
+            fps=float(animation.fps),
+            image_keys=tuple(digests) if ctx is not None else None,
+        )
+        return {"frames": frames}
 
 
 def _shot_digest(common: dict, with_head: bool) -> bytes:

@@ -85,3 +85,71 @@ def test_a_cel_frame_is_no_larger_than_pillows_filtered_png(tmp_path):
     pil = io.BytesIO()
     Image.fromarray(img).save(pil, format="PNG", compress_level=3)
     assert len(data) <= len(pil.getvalue())
+
+
+def _keyed(fr, keys):
+    from hairgraph.types.render import Frames
+
+    return Frames(images=fr.images, frame_image=fr.frame_image, fps=fr.fps, image_keys=tuple(keys))
+
+
+def _run_cached(fr, out, memory):
+    ctx = EvalContext("frames", out_dir=out, memory=memory, piece_scope="export.frames@1")
+    files = ExportFrames().compute(fr, ctx=ctx, **NT.default_params())["files"]
+    return files, dict(ctx.pieces)
+
+
+def test_a_rerun_rewrites_only_the_frames_whose_drawing_changed(tmp_path):
+    """Drawings with the same key are not encoded again, and their files (which hold the
+    same bytes) are left untouched; a changed drawing's frames are rewritten."""
+    import os
+
+    from hairgraph.cache import MemoryCache
+
+    memory = MemoryCache()
+    fr = frames(6, on_twos=True)  # 3 drawings, each held 2 frames
+    files, pieces = _run_cached(_keyed(fr, ["a", "b", "c"]), tmp_path, memory)
+    assert pieces == {"reused": 0, "computed": 3}
+    for f in files:  # an old time: a rewrite is seen whatever the clock's resolution
+        os.utime(tmp_path / f, ns=(1_000_000_000, 1_000_000_000))
+    stamp = {f: os.stat(tmp_path / f).st_mtime_ns for f in files}
+
+    changed = fr.images.copy()
+    changed[1, :5] = (255, 0, 0)  # drawing 1 (frames 2 and 3) drawn again, differently
+    fr2 = _keyed(type(fr)(images=changed, frame_image=fr.frame_image, fps=fr.fps), ["a", "b2", "c"])
+    files2, pieces = _run_cached(fr2, tmp_path, memory)
+    assert files2 == files and pieces == {"reused": 2, "computed": 1}
+    touched = sorted(f for f in files if os.stat(tmp_path / f).st_mtime_ns != stamp[f])
+    assert touched == ["frames/frame_0003.png", "frames/frame_0004.png"]
+    for t, name in enumerate(files):
+        assert np.array_equal(iio.imread(tmp_path / name), fr2.frame(t))
+
+
+def test_a_file_changed_on_disk_is_written_again(tmp_path):
+    """A kept encoding is compared with the file, not trusted: a file edited or truncated
+    since is replaced by the frame's bytes."""
+    from hairgraph.cache import MemoryCache
+
+    memory = MemoryCache()
+    fr = _keyed(frames(2), ["a", "b"])
+    files, _ = _run_cached(fr, tmp_path, memory)
+    (tmp_path / files[0]).write_bytes(b"not a png")
+    (tmp_path / files[1]).unlink()
+    _, pieces = _run_cached(fr, tmp_path, memory)
+    assert pieces == {"reused": 2, "computed": 0}
+    for t, name in enumerate(files):
+        assert np.array_equal(iio.imread(tmp_path / name), fr.frame(t))
+
+
+def test_kept_encodings_are_the_encoders_bytes(tmp_path):
+    """A PNG found in the cache is byte for byte what encoding the drawing now gives."""
+    from hairgraph.cache import MemoryCache
+    from hairgraph_nodes.export.frames import png_bytes
+
+    memory = MemoryCache()
+    fr = _keyed(frames(3), ["a", "b", "c"])
+    _run_cached(fr, tmp_path / "one", memory)
+    files, pieces = _run_cached(fr, tmp_path / "two", memory)  # all three found, none encoded
+    assert pieces == {"reused": 3, "computed": 0}
+    for t, name in enumerate(files):
+        assert (tmp_path / "two" / name).read_bytes() == png_bytes(fr.frame(t))

@@ -55,3 +55,36 @@ def test_head_hides_the_locks_behind_it(anim, tmp_path):
     at = ids.index("head")
     assert set(ids) == {"head", *anim.lock_ids}
     assert any(i.startswith("back") for i in ids[:at]) and any(i.startswith("bang") for i in ids[at:])
+
+
+def test_a_rerun_rewrites_only_the_frames_whose_drawing_changed(anim, tmp_path):
+    """A drawing whose boundary, camera and head pose are as before is not made again and
+    its files are left untouched; a changed drawing's frames are rewritten, as a run
+    without the cache writes them."""
+    import dataclasses
+    import os
+
+    from hairgraph.cache import MemoryCache
+
+    head, anim = anim
+    memory = MemoryCache()
+
+    def run(a, out):
+        ctx = EvalContext("svg", out_dir=out, memory=memory, piece_scope="export.svg@1")
+        files = ExportSvg().compute(a, head, ctx=ctx, **NT.default_params())["files"]
+        return files, dict(ctx.pieces)
+
+    files, pieces = run(anim, tmp_path / "out")
+    assert pieces == {"reused": 0, "computed": 2}  # 4 frames on twos: 2 drawings
+    for f in files:
+        os.utime(tmp_path / "out" / f, ns=(1_000_000_000, 1_000_000_000))
+    boundary = np.array(anim.boundary, copy=True)
+    boundary[2] += 0.01  # the second drawing (frames 2 and 3) moves
+    moved = dataclasses.replace(anim, boundary=boundary)
+    _, pieces = run(moved, tmp_path / "out")
+    assert pieces == {"reused": 1, "computed": 1}
+    touched = [f for f in files if os.stat(tmp_path / "out" / f).st_mtime_ns != 1_000_000_000]
+    assert touched == ["svg/frame_0003.svg", "svg/frame_0004.svg"]
+    fresh = ExportSvg().compute(moved, head, ctx=EvalContext("svg", out_dir=tmp_path / "fresh"), **NT.default_params())
+    for f in fresh["files"]:
+        assert (tmp_path / "out" / f).read_bytes() == (tmp_path / "fresh" / f).read_bytes()
