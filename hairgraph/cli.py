@@ -83,61 +83,10 @@ class ProgressPrinter:
             self.stream.write(f"hairgraph: warning: node {nid!r}: {info['message']}\n")
 
 
-def _collect_report_sections(outputs: dict) -> dict:
-    """Nodes whose outputs have ``report_entries()`` (match results...) add to report.json."""
-    sections: dict[str, list] = {"matches": []}
-    for nid in sorted(outputs):
-        for value in outputs[nid].values():
-            fn = getattr(value, "report_entries", None)
-            if callable(fn):
-                for k, rows in fn().items():
-                    sections.setdefault(k, []).extend(rows)
-    return sections
-
-
-def _report_nodes(g, res) -> list[dict]:
-    """Every node of the graph, in dataflow order: its stats when the run visited it, and
-    ``cached`` with no time when it was not needed (everything downstream of it came from
-    the cache), so a re-run's report lists the same nodes as the cold run's."""
-    rows = []
-    for nid in g.topological_order():
-        if nid in res.stats:
-            rows.append(res.stats[nid].as_report())
-        else:
-            rows.append(
-                {
-                    "id": nid,
-                    "type": g.nodes[nid].type_id,
-                    "status": "not needed",
-                    "seconds": 0.0,
-                    "cached": True,
-                    "cache": "not needed",
-                }
-            )
-    return rows
-
-
-def _report_values(ev, g, res) -> dict:
-    """The outputs that add rows to report.json (a type with ``report_entries``, such as
-    match.find's matches) of nodes the run did not visit, pulled now: from the caches, so
-    nearly free, and the report of an unchanged re-run lists its matches too."""
-    wanted = [
-        f"{nid}.{port}"
-        for nid in g.topological_order()
-        if nid not in res.stats and nid not in res.errors
-        for port, out in g.nodes[nid].type.outputs.items()
-        if callable(getattr(out.type, "report_entries", None))
-    ]
-    if not wanted:
-        return {}
-    extra = ev.evaluate(wanted, frames=res.frames)
-    return {nid: vals for nid, vals in extra.outputs.items() if nid not in res.outputs}
-
-
 def cmd_run(args) -> int:
-    from .cache import atomic_write_bytes
     from .evaluate import Evaluator
-    from .frame_set import format_frames, parse_frames
+    from .frame_set import parse_frames
+    from .report import run_report, write_report
 
     g = _load_with_sets(args)
     frames = parse_frames(args.frames) if args.frames is not None else None
@@ -182,16 +131,8 @@ def cmd_run(args) -> int:
         if disk is not None and (disk.written or executor is not None):
             disk.prune()  # one scan: under the limit whatever other runs (or workers) wrote meanwhile
     wall = time.perf_counter() - t0
-    report = {
-        "graph": str(args.file),
-        "seconds": round(wall, 6),
-        "frames": format_frames(frames),
-        "nodes": _report_nodes(g, res),
-        **_collect_report_sections({**_report_values(ev, g, res), **res.outputs}),
-    }
-    if res.errors:
-        report["errors"] = [{"id": k, "reason": v} for k, v in sorted(res.errors.items())]
-    atomic_write_bytes(out / "report.json", (json.dumps(report, indent=2, allow_nan=False) + "\n").encode())
+    report = run_report(ev, g, res, graph_file=args.file, seconds=wall)
+    write_report(out, report)
     if args.json:
         print(json.dumps(report, indent=2))
     computed = sum(1 for s in res.stats.values() if s.cached is None and not s.error)

@@ -8,7 +8,8 @@ it made). Their signals become node badges, the panel's status line, the status 
 and the viewers' data. The window keeps the editing on the canvas: add, delete,
 copy/paste, rename in place (double-click a title, or Edit > Rename…, F2; the scene
 and the controllers re-file what they keep by id), Edit > Lay Out Graph (one undo
-step), subgraph presets, the tools and screenshots. The parameter dock folds away
+step), subgraph presets, the tools, Evaluate > Write Outputs (the whole graph and its
+exports into an output folder, as ``hairgraph run --out``) and screenshots. The parameter dock folds away
 while no node is selected. Prompts go through ``ask`` so tests can answer them; the
 offscreen platform plugin's warnings about itself are kept off the console
 (``install_qt_message_filter``). What moved to a controller is still reachable from
@@ -18,6 +19,7 @@ the tests use it there.
 
 from __future__ import annotations
 
+import json
 import os
 import sys
 from pathlib import Path
@@ -53,6 +55,7 @@ from .viewers import FrameViewer, KeyFrameViewer, MatchViewer, TransitionViewer,
 # QPlatformWindow's default propagateSizeHints() warns whenever a window's size limits
 # change (a dock shown or hidden, a layout's minimum growing), and the offscreen plugin
 # (used for --screenshot and the tests) does not override it; a real windowing system does.
+OUTPUT_FOLDERS_KEY = "write_outputs/folders"  # JSON {graph file: the folder its outputs were last written to}
 OFFSCREEN_PLUGIN_NOISE = frozenset({"This plugin does not support propagateSizeHints()"})
 
 
@@ -272,6 +275,13 @@ class MainWindow(QMainWindow):
         self.a_auto = A("&Live Evaluation", self.live.set_auto_eval)
         self.a_auto.setCheckable(True)
         self.a_auto.setChecked(self.live.auto_eval)
+        self.a_write = A(
+            "&Write Outputs",
+            lambda: self.write_outputs(),
+            "Ctrl+Shift+R",
+            "run the whole graph, its exports too, into the output folder (as hairgraph run --out)",
+        )
+        self.a_write_to = A("Write Outputs &To…", lambda: self.write_outputs(ask=True), tip="choose the output folder")
         self.a_locks = A("&Lock Editor…", self.open_lock_editor)
         self.a_sketch = A("&Sketch Tool…", self.open_sketch_tool)
         # Shortcuts a text field also uses (copy, delete, Esc…) belong to the canvas only.
@@ -292,7 +302,9 @@ class MainWindow(QMainWindow):
             + (None, self.a_select_all, self.a_frame, self.a_lay_out, None, self.a_preset),
         )
         self.add_menu = mb.addMenu("&Add")
-        _add_actions(mb.addMenu("E&valuate"), (self.a_eval, self.a_cancel, self.a_auto))
+        _add_actions(
+            mb.addMenu("E&valuate"), (self.a_eval, self.a_cancel, self.a_auto, None, self.a_write, self.a_write_to)
+        )
         _add_actions(mb.addMenu("&Tools"), (self.a_locks, self.a_sketch))
         _add_actions(mb.addMenu("&Window"), [d.toggleViewAction() for d in [self.d_params, *self.viewer_docks]])
         tb = self.addToolBar("main")
@@ -301,7 +313,7 @@ class MainWindow(QMainWindow):
         _add_actions(
             tb,
             (self.a_new, self.a_open, self.a_save, None, self.a_undo, self.a_redo, None, self.a_search, self.a_frame)
-            + (self.a_lay_out, None, self.a_eval, self.a_cancel, self.a_auto),
+            + (self.a_lay_out, None, self.a_eval, self.a_cancel, self.a_auto, None, self.a_write),
         )
         self._rebuild_recent()
 
@@ -626,6 +638,41 @@ class MainWindow(QMainWindow):
             QApplication.restoreOverrideCursor()
         self.show_message(f"wrote {path} (frame {frame}): draw over it, then add it to sketch.load's paths")
         return str(path)
+
+    # writing outputs ------------------------------------------------------------------
+    def output_folder(self) -> str | None:
+        """The folder this graph's outputs were last written to from the editor, or None."""
+        try:
+            folders = json.loads(str(self.documents.settings.value(OUTPUT_FOLDERS_KEY, "{}")))
+        except ValueError:
+            return None
+        folder = folders.get(str(self.graph.path or "")) if isinstance(folders, dict) else None
+        return folder if isinstance(folder, str) and folder else None
+
+    def write_outputs(self, folder=None, ask: bool = False) -> str | None:
+        """Write the graph's files (its exports') and report.json into ``folder``: by
+        default the one this graph last wrote to, asked for the first time (or always,
+        ``ask``), beside the graph as ``<name>_out``. Returns the folder, or None when
+        the user cancelled the choice; the write itself runs in the background and ends
+        with the status line (and ``live.written``)."""
+        if folder is None:
+            folder = None if ask else self.output_folder()
+            if folder is None:
+                stem = Path(self.graph.path).stem if self.graph.path else "untitled"
+                start = str(self.documents.last_dir() / f"{stem}_out")
+                folder = QFileDialog.getExistingDirectory(self, "Write Outputs To", start)
+                if not folder:
+                    return None
+        folder = str(folder)
+        try:
+            folders = json.loads(str(self.documents.settings.value(OUTPUT_FOLDERS_KEY, "{}")))
+        except ValueError:
+            folders = {}
+        folders = folders if isinstance(folders, dict) else {}
+        folders[str(self.graph.path or "")] = folder
+        self.documents.settings.setValue(OUTPUT_FOLDERS_KEY, json.dumps(folders))
+        self.live.write_outputs(folder)
+        return folder
 
     # screenshots --------------------------------------------------------------------
     def screenshot(self, png: str, timeout_s: float = 300.0) -> bool:

@@ -13,7 +13,8 @@ and saving the sketch file (as the sketch tool does); moving the key camera. Med
 over repeats, each edit to another value, so every repeat recomputes what it changes.
 And opening wind_demo after a run filled the disk cache: the time to the viewed frame
 and to the whole shot in a window sharing that cache, against a window keeping its
-results in memory only.
+results in memory only. And Write Outputs after changing c, to every file written,
+against the same change run as ``hairgraph run`` at a shell.
 """
 
 from __future__ import annotations
@@ -73,6 +74,57 @@ def _shown_after(app, w, act) -> tuple[float, float, str]:
     shown = marks.get("shown", time.perf_counter()) - t0
     status = w.wait_for_evaluation(1800)
     return shown, time.perf_counter() - t0, status
+
+
+def _write_after_change(w, path: Path, cache: Path, tmp: Path, start_c: float, repeats: int) -> dict:
+    """From changing c to the files written: Write Outputs in the window ``w`` (its
+    caches warm, as after an editing session) against the same change run as ``hairgraph
+    run`` at a shell (a fresh process, with the window's disk cache), alternately, each
+    to a value of c of its own so each computes what the change makes."""
+    import subprocess
+    import sys
+
+    from PySide6.QtCore import QEventLoop, QTimer
+
+    def write(folder: Path) -> str:
+        ended: list[str] = []
+        loop = QEventLoop()
+
+        def done(status, _folder) -> None:
+            ended.append(status)
+            loop.quit()
+
+        w.live.written.connect(done)
+        QTimer.singleShot(600_000, loop.quit)
+        try:
+            w.write_outputs(folder)
+            if not ended:
+                loop.exec()
+        finally:
+            w.live.written.disconnect(done)
+        return ended[0] if ended else "timeout"
+
+    out, cli_out = tmp / "written", tmp / "written-by-run"
+    if write(out) != "ok":  # the first write: every file
+        raise RuntimeError("wind_demo's outputs were not written from the editor")
+    times: dict[str, list[float]] = {"write_outputs_after_change_c": [], "hairgraph_run_after_change_c": []}
+    for i in range(max(1, int(repeats))):
+        w.graph.set("transition.c", start_c * (0.31 + 0.04 * i))
+        t0 = time.perf_counter()
+        status = write(out)
+        times["write_outputs_after_change_c"].append(time.perf_counter() - t0)
+        if status != "ok":
+            raise RuntimeError(f"Write Outputs after changing c: {status}")
+        if w.live.worker.disk is not None:
+            w.live.worker.disk.flush()  # what the write made, on disk for the run beside it
+        value = start_c * (0.33 + 0.04 * i)
+        cmd = [sys.executable, "-m", "hairgraph.cli", "run", str(path), "--out", str(cli_out), "--cache", str(cache)]
+        t0 = time.perf_counter()
+        done = subprocess.run([*cmd, "--set", f"transition.c={value}", "--quiet"], capture_output=True, text=True)
+        times["hairgraph_run_after_change_c"].append(time.perf_counter() - t0)
+        if done.returncode != 0:
+            raise RuntimeError(f"hairgraph run after changing c failed: {done.stderr.strip()}")
+    return times
 
 
 def _open_after_run(app, path: Path, tmp: Path, repeats: int) -> dict[str, list[float]]:
@@ -142,8 +194,9 @@ def run_editor_bench(repeats: int = 3) -> dict:
         settings = QSettings(str(Path(tmp) / "settings.ini"), QSettings.IniFormat)
         # with a disk cache of its own, as ``hairgraph editor`` has the user's: the edits
         # pay for storing what they make
+        edits_cache = Path(tmp) / "edits"
         w = MainWindow(
-            settings=settings, recovery_dir=Path(tmp) / "recovery", auto_eval=False, disk=DiskCache(Path(tmp) / "edits")
+            settings=settings, recovery_dir=Path(tmp) / "recovery", auto_eval=False, disk=DiskCache(edits_cache)
         )
         w.show()
         try:
@@ -170,6 +223,7 @@ def run_editor_bench(repeats: int = 3) -> dict:
                         raise RuntimeError(f"wind_demo did not re-evaluate in the editor after {kind}: {status}")
                     firsts[kind].append(shown)
                     wholes[kind].append(whole)
+            writes = _write_after_change(w, path, edits_cache, Path(tmp), start["c"], repeats)
         finally:
             w.worker.stop()
             w.close()
@@ -181,6 +235,12 @@ def run_editor_bench(repeats: int = 3) -> dict:
         results[f"{kind}_to_viewed_frame"] = {"seconds": first, "rate": 1.0 / first, "unit": "edits/s", "repeats": n}
         results[f"{kind}_to_whole_shot"] = {"seconds": whole, "rate": 1.0 / whole, "unit": "edits/s", "repeats": n}
         ratios[f"{kind}_to_whole_shot/{kind}_to_viewed_frame"] = whole / first
+    for name, samples in writes.items():
+        t = statistics.median(samples)
+        results[name] = {"seconds": t, "rate": 1.0 / t, "unit": "writes/s", "repeats": len(samples)}
+    ratios["hairgraph_run_after_change_c/write_outputs_after_change_c"] = (
+        results["hairgraph_run_after_change_c"]["seconds"] / results["write_outputs_after_change_c"]["seconds"]
+    )
     for name, samples in opens.items():
         t = statistics.median(samples)
         results[name] = {"seconds": t, "rate": 1.0 / t, "unit": "opens/s", "repeats": len(samples)}
@@ -204,5 +264,7 @@ def run_editor_bench(repeats: int = 3) -> dict:
             },
             "opens": "wind_demo opened in a new window after a run filled the disk cache it shares, "
             "against a window with its results in memory only, alternately",
+            "writes": "from changing c to every file and report.json written: Write Outputs in the window "
+            "against hairgraph run in a fresh process with the window's disk cache, alternately",
         },
     }

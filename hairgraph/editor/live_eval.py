@@ -12,6 +12,11 @@ through signals: a node's state for its badge and the panel (``node_state_change
 the status-bar line (``status``), a job running (``running``), new outputs for the
 viewers (``outputs_changed``) and the end of a job (``evaluated``). It knows no widget
 but the frame viewer, whose current frame goes first.
+
+``write_outputs`` is the editor's ``hairgraph run``: the whole graph, exports included,
+into an output folder with its report.json, as the graph stood when asked. Edits made
+meanwhile wait for it (their live job runs next) and do not cancel it; Cancel does.
+Its end is the ``written`` signal and a status line that says what was written where.
 """
 
 from __future__ import annotations
@@ -34,6 +39,7 @@ class LiveEvaluation(QObject):
     outputs_changed = Signal()  # ``outputs`` has something new for the viewers
     status = Signal(str)  # the status-bar line
     running = Signal(bool)  # a job was submitted (True), or the current one ended (False)
+    written = Signal(str, str)  # a write job ended: "ok" | "failed" | "cancelled" | error, the folder
 
     def __init__(self, doc, frame_viewer, auto_eval: bool = True, parent=None, disk=None):
         super().__init__(parent)
@@ -52,6 +58,7 @@ class LiveEvaluation(QObject):
         # The current generation's job was submitted and has not reported its end. Not
         # the worker's busy(): a job served from memory ends before its end is delivered.
         self._job_pending = False
+        self._writes: dict[int, str] = {}  # generation of a write job -> its folder
 
         self.worker = EvalThread(self, disk=disk)  # disk: a DiskCache shared with runs, or None
         self.worker.node_event.connect(self._on_node_event)
@@ -139,8 +146,8 @@ class LiveEvaluation(QObject):
 
     def evaluate_now(self):
         self._eval_timer.stop()
-        if self.worker.busy():
-            self.worker.cancel()  # superseded: the worker runs only the newest job next
+        if self.worker.busy() and not self.worker.writing():
+            self.worker.cancel()  # superseded: the worker runs only the newest job next (after a write)
         self.gen += 1
         self._job_ids = {}
         self.last_computed, self.last_cached = [], []
@@ -151,6 +158,36 @@ class LiveEvaluation(QObject):
         self.worker.submit(self.graph.copy(), targets, self.gen, first_frames=self.viewed_frames())
         self.running.emit(True)
         self.status.emit("evaluating…")
+
+    def write_outputs(self, out_dir) -> None:
+        """Evaluate the whole graph, exports included, writing its files and report.json
+        into the folder ``out_dir`` (made if missing), as ``hairgraph run --out`` does,
+        with the editor's caches: what the viewers already show is not made again, and
+        an export rewrites only the frames that changed since it last wrote there."""
+        from pathlib import Path
+
+        out = Path(out_dir)
+        self._eval_timer.stop()
+        if self.worker.busy() and not self.worker.writing():
+            self.worker.cancel()  # the live job's work is the write's too: it starts over, cached
+        try:
+            if out.exists() and not out.is_dir():
+                raise OSError(f"{out} is a file, not a folder")
+            out.mkdir(parents=True, exist_ok=True)
+        except OSError as e:
+            why = e.strerror or str(e)
+            self.status.emit(f"cannot write outputs to {out}: {why}")
+            self.written.emit(f"cannot write outputs to {out}: {why}", str(out))
+            return
+        self.gen += 1
+        self._job_ids = {}
+        self.last_computed, self.last_cached = [], []
+        self._writes[self.gen] = str(out)
+        self._job_pending = True
+        report_as = self.graph.path or "untitled.hgraph"
+        self.worker.submit(self.graph.copy(), None, self.gen, out_dir=out, report_as=str(report_as))
+        self.running.emit(True)
+        self.status.emit(f"writing outputs to {out}…")
 
     def cancel_eval(self) -> bool:
         """Cancel the running job; False when none runs."""
@@ -271,7 +308,10 @@ class LiveEvaluation(QObject):
 
     def _on_job_done(self, gen, ticket, status):
         result = self.worker.take(ticket)
+        folder = self._writes.pop(gen, None)
         if gen != self.gen:
+            if folder is not None:  # a write the user's edits did not cancel: say how it ended
+                self._say_written(result, status, folder)
             return
         self._job_pending = False
         self.running.emit(False)
@@ -295,5 +335,26 @@ class LiveEvaluation(QObject):
             self.status.emit("evaluation cancelled")
         else:
             self.status.emit(f"evaluation error: {status}")
+        if folder is not None:
+            self._say_written(result, status, folder)
         if not self._eval_timer.isActive():  # else a newer job is about to start: wait for it
             self.evaluated.emit(status)
+
+    def _say_written(self, result, status: str, folder: str) -> None:
+        """The status line and ``written`` signal at the end of a write job."""
+        if status == "cancelled":
+            self.status.emit(f"writing outputs cancelled: the files written so far in {folder} are whole")
+        elif status != "ok":
+            self.status.emit(f"writing outputs to {folder} failed: {status}")
+        elif result is not None and result.errors:
+            roots = result.failed_roots() or sorted(result.errors)
+            self.status.emit(f"writing outputs: node {roots[0]!r} failed (see {folder}/report.json)")
+            status = "failed"
+        else:
+            files = sum(
+                len(outs.get("files", ()))
+                for nid, outs in (result.outputs if result is not None else {}).items()
+                if nid in self.graph.nodes and self.graph.nodes[nid].type.side_effect
+            )
+            self.status.emit(f"wrote {files} files and report.json to {folder}")
+        self.written.emit(status, folder)

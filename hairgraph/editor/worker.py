@@ -13,6 +13,11 @@ A job may name the frames to show first (the frame in the viewer): it is then
 evaluated for those frames only (``job_partial``), and then for the whole shot, which
 reuses the frames already made (frame-aware nodes keep their pieces in the shared
 memory cache). A newer job arriving in between drops the rest of the older one.
+
+A write job (Write Outputs: the whole graph, exports included, into an output folder,
+and its ``report.json``) is the user's explicit command: it is never dropped for a
+newer job nor cancelled by one (only ``cancel``, the user's Cancel, stops it); the
+newest live job runs after it.
 """
 
 from __future__ import annotations
@@ -29,6 +34,7 @@ from PySide6.QtCore import QThread, Signal
 from hairgraph.cache import MemoryCache
 from hairgraph.errors import Cancelled
 from hairgraph.evaluate import Evaluator
+from hairgraph.report import run_report, write_report
 
 PROGRESS_INTERVAL = 0.05  # seconds between progress signals of one node (the UI needs no more)
 
@@ -75,6 +81,7 @@ class EvalThread(QThread):
         self._payloads: dict[int, object] = {}
         self._payloads_lock = threading.Lock()
         self._tickets = itertools.count()
+        self._writes = 0  # write jobs submitted and not ended (they are never dropped)
 
     def _park(self, payload) -> int:
         """A ticket for ``payload``, which waits here until ``take``."""
@@ -93,10 +100,16 @@ class EvalThread(QThread):
         import_native_stacks()
         super().start(*args)
 
-    def submit(self, graph, targets, generation: int, out_dir=None, first_frames=None) -> None:
+    def submit(self, graph, targets, generation: int, out_dir=None, first_frames=None, report_as=None) -> None:
         """Queue a job; ``first_frames`` (shot frames, or None) are evaluated, and
-        reported with ``job_partial``, before the whole shot."""
-        self._jobs.put((graph, list(targets), generation, out_dir, first_frames))
+        reported with ``job_partial``, before the whole shot. ``targets`` None: every
+        sink. ``report_as`` (the graph's file, or a name for an untitled one): a write
+        job, which writes ``out_dir/report.json`` after the evaluation."""
+        targets = None if targets is None else list(targets)
+        if report_as is not None:
+            with self._lock:
+                self._writes += 1
+        self._jobs.put((graph, targets, generation, out_dir, first_frames, report_as))
 
     def cancel(self) -> None:
         with self._lock:
@@ -106,6 +119,10 @@ class EvalThread(QThread):
 
     def busy(self) -> bool:
         return self._current >= 0
+
+    def writing(self) -> bool:
+        """A write job runs or waits: a newer live job waits for it, and cancels nothing."""
+        return self._writes > 0
 
     def stop(self) -> None:
         self._stop = True
@@ -119,40 +136,65 @@ class EvalThread(QThread):
 
     # the worker thread ----------------------------------------------------------------
     def run(self):
+        pending = []  # jobs taken from the queue and not yet run (a live job behind a write)
         while not self._stop:
-            job = self._jobs.get()
-            # Only the newest job matters: an older one was superseded by later edits.
+            if not pending:
+                pending.append(self._jobs.get())
             while not self._jobs.empty():
-                nxt = self._jobs.get()
-                job = nxt if nxt is not None else None
-                if job is None:
-                    break
-            if job is None or self._stop:
+                pending.append(self._jobs.get())
+            if None in pending or self._stop:
                 break
-            graph, targets, gen, out_dir, first_frames = job
+            # The newest write first (an older one is superseded by it), then, of the live
+            # jobs, only the newest: an older one was superseded by later edits.
+            writes = [j for j in pending if j[5] is not None]
+            lives = [j for j in pending if j[5] is None]
+            for dropped in writes[:-1]:
+                self._end_write(dropped[2], None, "cancelled")
+            job = writes[-1] if writes else lives[-1]
+            pending = lives[-1:] if writes else []
+            self._run_job(job)
+
+    def _end_write(self, gen: int, result, status: str) -> None:
+        with self._lock:
+            self._writes -= 1
+        self.job_done.emit(gen, self._park(result), status)
+
+    def _run_job(self, job) -> None:
+        """Run one job: a live job stops after its frames-first pass when a newer one
+        waits; a write job always runs whole."""
+        graph, targets, gen, out_dir, first_frames, report_as = job
+        with self._lock:
+            self._cancel.clear()
+            # write-behind: the frame in view does not wait for what it made to be stored
+            ev = Evaluator(graph, memory=self.memory, disk=self.disk, out_dir=out_dir, write_behind=True)
+            self._evaluator = ev
+            self._current = gen
+        ev.subscribe(lambda event, info, gen=gen: self._relay(gen, event, info))
+        result, status = None, "cancelled"
+        try:
+            if first_frames is not None:
+                self.job_partial.emit(gen, self._park(ev.evaluate(targets, frames=first_frames)))
+            if report_as is not None or self._jobs.empty():  # else superseded: the newer job runs next
+                t0 = time.perf_counter()
+                result = ev.evaluate(targets)
+                status = "ok"
+                if report_as is not None:
+                    seconds = time.perf_counter() - t0
+                    write_report(out_dir, run_report(ev, graph, result, graph_file=report_as, seconds=seconds))
+        except Cancelled:
+            result, status = None, "cancelled"
+        except Exception as e:  # a bad target list, an unwritable folder, an engine bug: report, keep running
+            status = f"{type(e).__name__}: {e}"
+            if report_as is None:
+                result = None
+        finally:
+            ev.close()
             with self._lock:
-                self._cancel.clear()
-                # write-behind: the frame in view does not wait for what it made to be stored
-                ev = Evaluator(graph, memory=self.memory, disk=self.disk, out_dir=out_dir, write_behind=True)
-                self._evaluator = ev
-                self._current = gen
-            ev.subscribe(lambda event, info, gen=gen: self._relay(gen, event, info))
-            try:
-                result, status = None, "cancelled"
-                if first_frames is not None:
-                    self.job_partial.emit(gen, self._park(ev.evaluate(targets, frames=first_frames)))
-                if self._jobs.empty():  # else superseded: the newer job runs next
-                    result = ev.evaluate(targets)
-                    status = "ok"
-            except Cancelled:
-                result, status = None, "cancelled"
-            except Exception as e:  # a bad target list or an engine bug: report, keep running
-                result, status = None, f"{type(e).__name__}: {e}"
-            finally:
-                ev.close()
-                with self._lock:
-                    self._evaluator = None
-                    self._current = -1
+                self._evaluator = None
+                self._current = -1
+        if report_as is not None:
+            self._end_write(gen, result, status)
+        else:
             self.job_done.emit(gen, self._park(result), status)
 
     def _relay(self, gen: int, event: str, info: dict) -> None:
