@@ -397,6 +397,17 @@ class MainWindow(QMainWindow):
         if not self.documents.confirm_discard():
             e.ignore()
             return
+        if self.worker.writing():  # closing stops the write: the files so far are whole, report.json not
+            answer = self.ask(
+                "Writing outputs",
+                "Outputs are still being written. Stop writing and close? The files written so far are whole; "
+                "report.json is not written.",
+                QMessageBox.Discard | QMessageBox.Cancel,
+                QMessageBox.Cancel,
+            )
+            if answer != QMessageBox.Discard:
+                e.ignore()
+                return
         self.live.stop()
         e.accept()
 

@@ -167,10 +167,7 @@ class LiveEvaluation(QObject):
         from pathlib import Path
 
         out = Path(out_dir)
-        self._eval_timer.stop()
-        if self.worker.busy() and not self.worker.writing():
-            self.worker.cancel()  # the live job's work is the write's too: it starts over, cached
-        try:
+        try:  # refused before anything else is touched: the live job in flight goes on
             if out.exists() and not out.is_dir():
                 raise OSError(f"{out} is a file, not a folder")
             out.mkdir(parents=True, exist_ok=True)
@@ -179,6 +176,9 @@ class LiveEvaluation(QObject):
             self.status.emit(f"cannot write outputs to {out}: {why}")
             self.written.emit(f"cannot write outputs to {out}: {why}", str(out))
             return
+        self._eval_timer.stop()
+        if self.worker.busy() and not self.worker.writing():
+            self.worker.cancel()  # the live job's work is the write's too: it starts over, cached
         self.gen += 1
         self._job_ids = {}
         self.last_computed, self.last_cached = [], []

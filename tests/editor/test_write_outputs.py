@@ -111,3 +111,20 @@ def test_a_folder_that_cannot_be_written_and_a_failing_export_are_said(make_wind
     assert [e["id"] for e in report["errors"]] == [frames_node]
     assert "integer field" in report["errors"][0]["reason"] or "frame number" in report["errors"][0]["reason"]
     assert not (out / "frames").exists()
+
+
+def test_closing_during_a_write_asks_first(make_window, qtbot, tmp_path):
+    from PySide6.QtWidgets import QMessageBox
+
+    w = make_window(auto_eval=False)
+    _small_wind_demo(w)
+    asked = []
+    w.ask = lambda title, *rest: asked.append(title) or QMessageBox.Cancel
+    ended = []
+    w.live.written.connect(lambda status, folder: ended.append(status))
+    w.write_outputs(tmp_path / "shot")
+    assert not w.close()  # kept open: the user chose to let the write finish
+    assert asked == ["Writing outputs"] and w.isVisible()
+    qtbot.waitUntil(lambda: bool(ended), timeout=600_000)
+    assert ended == ["ok"] and (tmp_path / "shot" / "report.json").exists()
+    w.ask = lambda *a: QMessageBox.Discard
