@@ -663,9 +663,10 @@ class MainWindow(QMainWindow):
     def write_outputs(self, folder=None, ask: bool = False) -> str | None:
         """Write the graph's files (its exports') and report.json into ``folder``: by
         default the one this graph last wrote to, asked for the first time (or always,
-        ``ask``), beside the graph as ``<name>_out``. Returns the folder, or None when
-        the user cancelled the choice; the write itself runs in the background and ends
-        with the status line (and ``live.written``)."""
+        ``ask``; the dialog opens beside the graph). Returns the folder, or None when the
+        user cancelled the choice or the folder cannot be made (said in the status
+        line); the write itself runs in the background and ends with the status line
+        (and ``live.written``). A folder is remembered once a write starts there."""
         if folder is None:
             folder = None if ask else self.output_folder()
             if folder is None:
@@ -675,6 +676,8 @@ class MainWindow(QMainWindow):
                 if not folder:
                     return None
         folder = str(folder)
+        if not self.live.write_outputs(folder):
+            return None
         try:
             folders = json.loads(str(self.documents.settings.value(OUTPUT_FOLDERS_KEY, "{}")))
         except ValueError:
@@ -682,7 +685,6 @@ class MainWindow(QMainWindow):
         folders = folders if isinstance(folders, dict) else {}
         folders[str(self.graph.path or "")] = folder
         self.documents.settings.setValue(OUTPUT_FOLDERS_KEY, json.dumps(folders))
-        self.live.write_outputs(folder)
         return folder
 
     # screenshots --------------------------------------------------------------------

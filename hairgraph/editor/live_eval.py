@@ -159,11 +159,12 @@ class LiveEvaluation(QObject):
         self.running.emit(True)
         self.status.emit("evaluating…")
 
-    def write_outputs(self, out_dir) -> None:
+    def write_outputs(self, out_dir) -> bool:
         """Evaluate the whole graph, exports included, writing its files and report.json
         into the folder ``out_dir`` (made if missing), as ``hairgraph run --out`` does,
         with the editor's caches: what the viewers already show is not made again, and
-        an export rewrites only the frames that changed since it last wrote there."""
+        an export rewrites only the frames that changed since it last wrote there.
+        Returns False (said in the status line) for a folder that cannot be made."""
         from pathlib import Path
 
         out = Path(out_dir)
@@ -175,7 +176,7 @@ class LiveEvaluation(QObject):
             why = e.strerror or str(e)
             self.status.emit(f"cannot write outputs to {out}: {why}")
             self.written.emit(f"cannot write outputs to {out}: {why}", str(out))
-            return
+            return False
         self._eval_timer.stop()
         if self.worker.busy() and not self.worker.writing():
             self.worker.cancel()  # the live job's work is the write's too: it starts over, cached
@@ -188,6 +189,7 @@ class LiveEvaluation(QObject):
         self.worker.submit(self.graph.copy(), None, self.gen, out_dir=out, report_as=str(report_as))
         self.running.emit(True)
         self.status.emit(f"writing outputs to {out}…")
+        return True
 
     def cancel_eval(self) -> bool:
         """Cancel the running job; False when none runs."""

@@ -55,8 +55,8 @@ class ExportFrames:
         names = [numbered(pattern, first_number + t) for t in wanted]
         targets = [ctx.output_path(name) for name in names]  # a bad pattern fails before any file
         # A drawing's PNG is kept in the cache under the drawing's key (the renderer's
-        # digest of what it is made of), so a drawing an edit left as it was is not
-        # encoded again: after a sketch edit most of the shot's files are found, not made.
+        # digest of what it is made of), so a drawing an edit left as it was is found,
+        # not encoded again (after a change of c: the key frames' drawings).
         drawings = list(dict.fromkeys(shown))
         keys = {i: _png_key(frames, i) for i in drawings}
         kept = {i: ctx.lookup_piece(keys[i]) for i in drawings if keys[i] is not None}

@@ -96,9 +96,10 @@ def test_a_folder_that_cannot_be_written_and_a_failing_export_are_said(make_wind
     blocker.write_text("not a folder")
     ended = []
     w.live.written.connect(lambda status, folder: ended.append(status))
-    w.write_outputs(blocker)
+    assert w.write_outputs(blocker) is None
     assert ended and ended[-1].startswith("cannot write outputs to") and "not a folder" in ended[-1]
     assert "not a folder" in w.status_label.text() and blocker.read_text() == "not a folder"
+    assert w.output_folder() is None  # not remembered: the next Write Outputs asks again
 
     frames_node = next(nid for nid, n in w.graph.nodes.items() if n.type_id == "export.frames")
     w.graph.set(f"{frames_node}.pattern", "frames/no_number.png")  # refused when the node runs
