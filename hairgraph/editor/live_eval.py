@@ -271,6 +271,10 @@ class LiveEvaluation(QObject):
 
     def _on_node_event(self, gen, event, nid, ticket):
         info = self.worker.take(ticket) or {}
+        if gen != self.gen and gen in self._writes and event == "node_progress":
+            # a write the edits since wait behind: its progress still reaches the status line
+            self.status.emit(f"writing outputs: {nid} {info.get('fraction', 0.0) * 100:.0f}%…")
+            return
         nid = self._job_id(nid) if gen == self.gen else nid
         if gen != self.gen or nid not in self.graph.nodes:
             return

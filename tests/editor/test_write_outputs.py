@@ -74,8 +74,11 @@ def test_an_edit_during_a_write_waits_for_it(make_window, qtbot, tmp_path):
     w.write_outputs(out)
     w.graph.set("transition.c", c_written * 0.5)  # at once, while the write runs or waits
     w.evaluate_now()
+    messages = []
+    w.live.status.connect(messages.append)
     qtbot.waitUntil(lambda: bool(ended), timeout=600_000)
     assert ended == ["ok"]
+    assert any(m.startswith("writing outputs: ") for m in messages)  # its progress, behind the edit
     assert w.wait_for_evaluation(600) == "ok"
     report = json.loads((out / "report.json").read_text())
     assert {n["id"] for n in report["nodes"]} == set(w.graph.nodes)
