@@ -51,11 +51,12 @@ from .params import ParamPanel
 from .search import NodeSearch
 from .viewers import FrameViewer, KeyFrameViewer, MatchViewer, TransitionViewer, View3D
 
+OUTPUT_FOLDERS_KEY = "write_outputs/folders"  # JSON {graph file: the folder its outputs were last written to}
+
 # Warnings the offscreen platform plugin prints about itself, never about the editor:
 # QPlatformWindow's default propagateSizeHints() warns whenever a window's size limits
 # change (a dock shown or hidden, a layout's minimum growing), and the offscreen plugin
 # (used for --screenshot and the tests) does not override it; a real windowing system does.
-OUTPUT_FOLDERS_KEY = "write_outputs/folders"  # JSON {graph file: the folder its outputs were last written to}
 OFFSCREEN_PLUGIN_NOISE = frozenset({"This plugin does not support propagateSizeHints()"})
 
 
@@ -651,13 +652,18 @@ class MainWindow(QMainWindow):
         return str(path)
 
     # writing outputs ------------------------------------------------------------------
-    def output_folder(self) -> str | None:
-        """The folder this graph's outputs were last written to from the editor, or None."""
+    def _output_folders(self) -> dict:
+        """{graph file: the folder its outputs were last written to}, from the settings
+        ({} where they hold none, or something else)."""
         try:
             folders = json.loads(str(self.documents.settings.value(OUTPUT_FOLDERS_KEY, "{}")))
         except ValueError:
-            return None
-        folder = folders.get(str(self.graph.path or "")) if isinstance(folders, dict) else None
+            return {}
+        return folders if isinstance(folders, dict) else {}
+
+    def output_folder(self) -> str | None:
+        """The folder this graph's outputs were last written to from the editor, or None."""
+        folder = self._output_folders().get(str(self.graph.path or ""))
         return folder if isinstance(folder, str) and folder else None
 
     def write_outputs(self, folder=None, ask: bool = False) -> str | None:
@@ -678,11 +684,7 @@ class MainWindow(QMainWindow):
         folder = str(folder)
         if not self.live.write_outputs(folder):
             return None
-        try:
-            folders = json.loads(str(self.documents.settings.value(OUTPUT_FOLDERS_KEY, "{}")))
-        except ValueError:
-            folders = {}
-        folders = folders if isinstance(folders, dict) else {}
+        folders = self._output_folders()
         folders[str(self.graph.path or "")] = folder
         self.documents.settings.setValue(OUTPUT_FOLDERS_KEY, json.dumps(folders))
         return folder

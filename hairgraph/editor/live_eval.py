@@ -21,6 +21,8 @@ Its end is the ``written`` signal and a status line that says what was written w
 
 from __future__ import annotations
 
+from pathlib import Path
+
 from PySide6.QtCore import QEventLoop, QObject, QTimer, Signal
 
 from hairgraph.evaluate import NodeStatus
@@ -165,8 +167,6 @@ class LiveEvaluation(QObject):
         with the editor's caches: what the viewers already show is not made again, and
         an export rewrites only the frames that changed since it last wrote there.
         Returns False (said in the status line) for a folder that cannot be made."""
-        from pathlib import Path
-
         out = Path(out_dir)
         try:  # refused before anything else is touched: the live job in flight goes on
             if out.exists() and not out.is_dir():
