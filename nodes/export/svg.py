@@ -198,26 +198,28 @@ def _kept_document(ctx, shared: str, animation: Animation, head, boundary, d: in
     kept = ctx.lookup_piece(key)
     if kept is not None:
         return kept.tobytes()
-    doc = _drawing_document(animation, head, boundary, d, silhouette, page)
+    doc = _drawing_document(animation, head, boundary, d, camera, pose, silhouette, page)
     ctx.store_piece(key, np.frombuffer(doc, np.uint8))
     return doc
 
 
-def _drawing_document(animation: Animation, head, boundary: np.ndarray, d: int, silhouette: dict, page: dict) -> bytes:
-    """The SVG of drawing ``d``. boundary: (T, K, N, 2, 3) float64 world; silhouette: the
-    head's last outline, {"seen_as": (pose, camera), "outline": ...}, reused while they
-    stay and replaced when they change; page: width, height, stroke_width and the colours."""
-    camera = animation.camera.camera(d, page["width"], page["height"])
+def _drawing_document(
+    animation: Animation, head, boundary: np.ndarray, d: int, camera: Camera, pose, silhouette: dict, page: dict
+) -> bytes:
+    """The SVG of drawing ``d``. boundary: (T, K, N, 2, 3) float64 world; camera: the
+    drawing's over the page; pose: (4, 4) float64, its head pose (None without a head);
+    silhouette: the head's last outline, {"seen_as": (pose, camera), "outline": ...},
+    reused while they stay and replaced when they change; page: width, height,
+    stroke_width and the colours."""
     try:
         camera.basis(where=f"the camera at frame {d}")
     except CameraError as e:
         raise NodeInputError(str(e)) from None
     outline = None
     if head is not None:
-        hp = np.asarray(animation.head_pose[d], dtype=np.float64)
-        seen_as = (hp.tobytes(), camera.gl_pose().tobytes(), camera.focal_pixels())
+        seen_as = (pose.tobytes(), camera.gl_pose().tobytes(), camera.focal_pixels())
         if silhouette.get("seen_as") != seen_as:
-            posed = np.asarray(head.vertices, dtype=np.float64) @ hp[:3, :3].T + hp[:3, 3]
+            posed = np.asarray(head.vertices, dtype=np.float64) @ pose[:3, :3].T + pose[:3, 3]
             silhouette.update(seen_as=seen_as, outline=head_outline(posed, camera))
         outline = silhouette["outline"]
     paths = lock_paths(boundary[d], camera, outline=outline)
