@@ -41,3 +41,30 @@ def median_seconds(fn, repeats: int) -> tuple[float, list[float]]:
         fn()
         times.append(time.perf_counter() - t0)
     return statistics.median(times), times
+
+
+def entry(seconds: float, amount: float, unit: str, repeats: int) -> dict:
+    """docs/CONTRACTS.md's result row: ``seconds`` (a median) for ``amount`` of ``unit``."""
+    return {
+        "seconds": seconds,
+        "rate": amount / seconds if seconds > 0 else float("inf"),
+        "unit": unit,
+        "repeats": repeats,
+    }
+
+
+def timed_cli(*args: str, env: dict | None = None) -> float:
+    """Seconds ``hairgraph ARGS...`` takes as a user at a shell runs it, in a fresh Python
+    process (the imports, the OpenGL driver and the disk cache's reads included);
+    RuntimeError with the end of its stderr when it fails."""
+    import subprocess
+    import sys
+
+    env = {**os.environ, "PYOPENGL_PLATFORM": os.environ.get("PYOPENGL_PLATFORM", "egl"), **(env or {})}
+    script = "import sys; from hairgraph.cli import main; sys.exit(main())"
+    t0 = time.perf_counter()
+    res = subprocess.run([sys.executable, "-c", script, *map(str, args)], env=env, capture_output=True, text=True)
+    seconds = time.perf_counter() - t0
+    if res.returncode != 0:
+        raise RuntimeError(f"hairgraph {' '.join(map(str, args))} failed: {res.stderr.strip()[-500:]}")
+    return seconds

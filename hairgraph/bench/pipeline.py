@@ -23,18 +23,11 @@ from pathlib import Path
 
 import numpy as np
 
+from .common import entry, timed_cli
+
 PAPER_SECONDS_120_FRAMES = 300.0
 S, F, K, L = 10_000, 5, 32, 16
 NOISE_PX = 0.5  # sketch noise of the match benchmark, pixels
-
-
-def _entry(seconds: float, amount: float, unit: str, repeats: int) -> dict:
-    return {
-        "seconds": seconds,
-        "rate": amount / seconds if seconds > 0 else float("inf"),
-        "unit": unit,
-        "repeats": repeats,
-    }
 
 
 def _median(fn, repeats):
@@ -94,9 +87,9 @@ def bench_match(repeats: int) -> tuple[dict, dict, dict]:
     t_peer, peer = _median(lambda: _peer_per_lock(uv, locks, ang, th), 1)
     agree = all(int(res[j][0]) == int(peer[0][j]) and abs(res[j][1] - peer[1][j]) < 1e-9 for j in range(K))
     results = {
-        "match_key_frame": _entry(t_fast, S * F * K, "lock-candidates/s", max(3, repeats)),
-        "match_key_frame_loop_peer": _entry(t_peer, S * F * K, "lock-candidates/s", 1),
-        "project_key_frame": _entry(t_proj, S * F * K * (L + 1), "points/s", max(1, repeats)),
+        "match_key_frame": entry(t_fast, S * F * K, "lock-candidates/s", max(3, repeats)),
+        "match_key_frame_loop_peer": entry(t_peer, S * F * K, "lock-candidates/s", 1),
+        "project_key_frame": entry(t_proj, S * F * K * (L + 1), "points/s", max(1, repeats)),
     }
     ratios = {
         "match_key_frame_loop_peer/match_key_frame": t_peer / t_fast,
@@ -227,15 +220,15 @@ def bench_graph(repeats: int) -> tuple[dict, dict, dict]:
     drawn_cold, drawn_change = med(drawn_colds), med(drawn_changes)
     n_part = len(range(10, 20))
     results = {
-        "wind_demo_cold": _entry(cold, frames, "frames/s", repeats),
-        "wind_demo_rerun_cached": _entry(cache, frames, "frames/s", repeats),
-        "wind_demo_rerun_changed_c": _entry(change, frames, "frames/s", repeats),
-        "wind_demo_rerun_changed_c_one_node_thread": _entry(med(rechange_one), frames, "frames/s", repeats),
-        "wind_demo_without_exports_cold": _entry(drawn_cold, frames, "frames/s", repeats),
-        "wind_demo_without_exports_rerun_changed_c": _entry(drawn_change, frames, "frames/s", repeats),
-        "wind_demo_frames_10_19_cold": _entry(part, n_part, "frames/s", repeats),
-        "wind_demo_render_all_frames": _entry(render, frames, "frames/s", repeats),
-        "wind_demo_render_frames_10_19": _entry(part_render, n_part, "frames/s", repeats),
+        "wind_demo_cold": entry(cold, frames, "frames/s", repeats),
+        "wind_demo_rerun_cached": entry(cache, frames, "frames/s", repeats),
+        "wind_demo_rerun_changed_c": entry(change, frames, "frames/s", repeats),
+        "wind_demo_rerun_changed_c_one_node_thread": entry(med(rechange_one), frames, "frames/s", repeats),
+        "wind_demo_without_exports_cold": entry(drawn_cold, frames, "frames/s", repeats),
+        "wind_demo_without_exports_rerun_changed_c": entry(drawn_change, frames, "frames/s", repeats),
+        "wind_demo_frames_10_19_cold": entry(part, n_part, "frames/s", repeats),
+        "wind_demo_render_all_frames": entry(render, frames, "frames/s", repeats),
+        "wind_demo_render_frames_10_19": entry(part_render, n_part, "frames/s", repeats),
     }
     ratios = {
         "paper_120_frames_5_min/wind_demo_cold": PAPER_SECONDS_120_FRAMES * (frames / 120.0) / cold,
@@ -303,9 +296,9 @@ def bench_cache_codec(drawings: np.ndarray, repeats: int, n: int = 12) -> tuple[
         sizes = {"ours": np.mean([len(b) for b in blobs]), "peer": np.mean([len(b) for b in peer_blobs])}
     med = statistics.median
     results = {
-        "cache_store_drawing": _entry(med(ours), 1, "drawings/s", repeats),
-        "cache_store_drawing_savez_compressed": _entry(med(theirs), 1, "drawings/s", repeats),
-        "cache_read_drawing": _entry(med(reads), 1, "drawings/s", repeats),
+        "cache_store_drawing": entry(med(ours), 1, "drawings/s", repeats),
+        "cache_store_drawing_savez_compressed": entry(med(theirs), 1, "drawings/s", repeats),
+        "cache_read_drawing": entry(med(reads), 1, "drawings/s", repeats),
     }
     ratios = {
         "cache_store_drawing_savez_compressed/cache_store_drawing": med(theirs) / med(ours),
@@ -325,21 +318,10 @@ def bench_cli(repeats: int) -> tuple[dict, dict, dict]:
     transition.c=...`` (the re-run after changing c), interleaved. Includes starting
     Python, the imports, the OpenGL contexts and reading and writing the disk cache, which
     the in-process figures leave out."""
-    import subprocess
-    import sys
-
     path = Path(__file__).resolve().parents[2] / "graphs" / "wind_demo.hgraph"
-    env = {**os.environ, "PYOPENGL_PLATFORM": os.environ.get("PYOPENGL_PLATFORM", "egl")}
-    script = "import sys; from hairgraph.cli import main; sys.exit(main())"
 
     def run(out: str, cache: str, *extra: str) -> float:
-        cmd = [sys.executable, "-c", script, "run", str(path), "--out", out, "--cache", cache, "--quiet", *extra]
-        t0 = time.perf_counter()
-        res = subprocess.run(cmd, env=env, capture_output=True, text=True)
-        seconds = time.perf_counter() - t0
-        if res.returncode != 0:
-            raise RuntimeError(f"hairgraph run {' '.join(extra)} failed: {res.stderr.strip()[-500:]}")
-        return seconds
+        return timed_cli("run", path, "--out", out, "--cache", cache, "--quiet", *extra)
 
     colds, changes = [], []
     for k in range(repeats):
@@ -350,8 +332,8 @@ def bench_cli(repeats: int) -> tuple[dict, dict, dict]:
     med = statistics.median
     cold, change = med(colds), med(changes)
     results = {
-        "wind_demo_cli_cold": _entry(cold, 1, "runs/s", repeats),
-        "wind_demo_cli_rerun_changed_c": _entry(change, 1, "runs/s", repeats),
+        "wind_demo_cli_cold": entry(cold, 1, "runs/s", repeats),
+        "wind_demo_cli_rerun_changed_c": entry(change, 1, "runs/s", repeats),
     }
     ratios = {"wind_demo_cli_rerun_changed_c/wind_demo_cli_cold": change / cold}
     return (

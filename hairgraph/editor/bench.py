@@ -81,10 +81,9 @@ def _write_after_change(w, path: Path, cache: Path, tmp: Path, start_c: float, r
     caches warm, as after an editing session) against the same change run as ``hairgraph
     run`` at a shell (a fresh process, with the window's disk cache), alternately, each
     to a value of c of its own so each computes what the change makes."""
-    import subprocess
-    import sys
-
     from PySide6.QtCore import QEventLoop, QTimer
+
+    from hairgraph.bench.common import timed_cli
 
     def write(folder: Path) -> str:
         ended: list[str] = []
@@ -118,12 +117,9 @@ def _write_after_change(w, path: Path, cache: Path, tmp: Path, start_c: float, r
         if w.live.worker.disk is not None:
             w.live.worker.disk.flush()  # what the write made, on disk for the run beside it
         value = start_c * (0.33 + 0.04 * i)
-        cmd = [sys.executable, "-m", "hairgraph.cli", "run", str(path), "--out", str(cli_out), "--cache", str(cache)]
-        t0 = time.perf_counter()
-        done = subprocess.run([*cmd, "--set", f"transition.c={value}", "--quiet"], capture_output=True, text=True)
-        times["hairgraph_run_after_change_c"].append(time.perf_counter() - t0)
-        if done.returncode != 0:
-            raise RuntimeError(f"hairgraph run after changing c failed: {done.stderr.strip()}")
+        times["hairgraph_run_after_change_c"].append(
+            timed_cli("run", path, "--out", cli_out, "--cache", cache, "--set", f"transition.c={value}", "--quiet")
+        )
     return times
 
 
@@ -175,6 +171,7 @@ def run_editor_bench(repeats: int = 3) -> dict:
     from PySide6.QtWidgets import QApplication
 
     import hairgraph.bench
+    from hairgraph.bench.common import entry
     from hairgraph.cache import DiskCache
 
     from .app import MainWindow
@@ -232,18 +229,16 @@ def run_editor_bench(repeats: int = 3) -> dict:
     for kind in EDITS:
         first, whole = statistics.median(firsts[kind]), statistics.median(wholes[kind])
         n = len(firsts[kind])
-        results[f"{kind}_to_viewed_frame"] = {"seconds": first, "rate": 1.0 / first, "unit": "edits/s", "repeats": n}
-        results[f"{kind}_to_whole_shot"] = {"seconds": whole, "rate": 1.0 / whole, "unit": "edits/s", "repeats": n}
+        results[f"{kind}_to_viewed_frame"] = entry(first, 1, "edits/s", n)
+        results[f"{kind}_to_whole_shot"] = entry(whole, 1, "edits/s", n)
         ratios[f"{kind}_to_whole_shot/{kind}_to_viewed_frame"] = whole / first
     for name, samples in writes.items():
-        t = statistics.median(samples)
-        results[name] = {"seconds": t, "rate": 1.0 / t, "unit": "writes/s", "repeats": len(samples)}
+        results[name] = entry(statistics.median(samples), 1, "writes/s", len(samples))
     ratios["hairgraph_run_after_change_c/write_outputs_after_change_c"] = (
         results["hairgraph_run_after_change_c"]["seconds"] / results["write_outputs_after_change_c"]["seconds"]
     )
     for name, samples in opens.items():
-        t = statistics.median(samples)
-        results[name] = {"seconds": t, "rate": 1.0 / t, "unit": "opens/s", "repeats": len(samples)}
+        results[name] = entry(statistics.median(samples), 1, "opens/s", len(samples))
     for what in ("viewed_frame", "whole_shot"):
         ratios[f"open_memory_only_to_{what}/open_after_run_to_{what}"] = (
             results[f"open_memory_only_to_{what}"]["seconds"] / results[f"open_after_run_to_{what}"]["seconds"]
