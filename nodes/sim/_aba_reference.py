@@ -260,9 +260,12 @@ def simulate_reference(
     times = np.empty(n_frames)
     n = 0
     for f in range(n_frames):
-        for _ in range(steps_per_frame):
-            q, om = step(model, drive, q, om, n * dt, dt, scheme)
-            n += 1
+        # A diverging run overflows on its way to infinity; it is said once, in the
+        # ValueError below, not as numpy's warnings from inside the step.
+        with np.errstate(over="ignore", invalid="ignore"):
+            for _ in range(steps_per_frame):
+                q, om = step(model, drive, q, om, n * dt, dt, scheme)
+                n += 1
         if not np.all(np.isfinite(om)):
             raise ValueError(f"simulation diverged in frame {f}: non-finite joint velocities")
         qf[:, f], wf[:, f], times[f] = q, om, n * dt
