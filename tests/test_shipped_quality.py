@@ -117,3 +117,28 @@ def test_per_lock_matching_keeps_roots_on_the_scalp_with_head_moves():
         np.einsum("tij,kj->tki", anim.head_pose[:, :3, :3], model.rest_points[:, 0]) + anim.head_pose[:, None, :3, 3]
     )
     assert np.abs(anim.points[:, :, 0] - roots).max() < 1e-5  # every root on the shot's scalp, every frame
+
+
+def test_a_key_sketch_of_hair_at_rest_leaves_the_undrawn_locks_at_rest():
+    """head_turn's first key frame draws three bangs as they hang at rest. Eq. 1's best
+    frame for them alone was one in a gust, 0.009 rad closer, which flung every lock the
+    sketch leaves out (45 mm from rest on average, 29 cm at worst); the tie-break to the
+    stillest of equally good frames keeps them at rest. Saved with the tie-break off,
+    the graph gives the gust again."""
+
+    def undrawn_from_rest(tolerance):
+        g = hairgraph.load(ROOT / "graphs" / "head_turn.hgraph")
+        g.set("find.tie_tolerance", tolerance)
+        r = Evaluator(g).evaluate(["transition.animation", "strands.model", "sketches.sketches"])
+        assert r.ok, r.errors
+        anim, model = r.outputs["transition"]["animation"], r.outputs["strands"]["model"]
+        first = r.outputs["sketches"]["sketches"].sketches[0]
+        undrawn = np.setdiff1d(np.arange(len(model.lock_ids)), first.lock_index)
+        pose = np.asarray(anim.head_pose[first.frame], np.float64)
+        head_space = (np.asarray(anim.points[first.frame], np.float64) - pose[:3, 3]) @ pose[:3, :3]
+        return np.linalg.norm(head_space[undrawn] - model.rest_points[undrawn], axis=-1)
+
+    assert (
+        undrawn_from_rest(hairgraph.load(ROOT / "graphs" / "head_turn.hgraph").get("find.tie_tolerance")).max() < 1e-3
+    )
+    assert undrawn_from_rest(0.0).mean() > 0.02

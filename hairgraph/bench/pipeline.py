@@ -64,8 +64,9 @@ def bench_match(repeats: int) -> tuple[dict, dict, dict]:
     from hairgraph.types.sketch import segment_angles
     from hairgraph_nodes.common.cameras import make_camera
     from hairgraph_nodes.match._eq1 import exact_angles_from_uv, search
-    from hairgraph_nodes.match._project import project_database
+    from hairgraph_nodes.match._project import hair_speeds, project_database
     from hairgraph_nodes.match._synthetic import synthetic_points
+    from hairgraph_nodes.match.find import MatchFind
 
     pts = synthetic_points(S, F, K, L, seed=7)
     cam = make_camera([0.0, 0.02, 0.8], [0.0, -0.01, 0.0], [0.0, 1.0, 0.0], 30.0, 1280, 720)
@@ -84,16 +85,31 @@ def bench_match(repeats: int) -> tuple[dict, dict, dict]:
         return [search(codes, exact, locks[j : j + 1], ang[j : j + 1], th) for j in range(K)]
 
     t_fast, res = _median(fast, max(3, repeats))
+    # the same with match.find's default tie-break: the stillest frame within its
+    # tolerance of each lock's best error (the candidates near the best scored exactly)
+    speed = hair_speeds(pts, 24.0).reshape(-1)
+    tie = float(MatchFind.tie_tolerance.default)
+
+    def fast_still():
+        return [
+            search(codes, exact, locks[j : j + 1], ang[j : j + 1], th, hair_speed=speed, tie_tolerance=tie)
+            for j in range(K)
+        ]
+
+    t_still, _ = _median(fast_still, max(3, repeats))
     t_peer, peer = _median(lambda: _peer_per_lock(uv, locks, ang, th), 1)
     agree = all(int(res[j][0]) == int(peer[0][j]) and abs(res[j][1] - peer[1][j]) < 1e-9 for j in range(K))
     results = {
         "match_key_frame": entry(t_fast, S * F * K, "lock-candidates/s", max(3, repeats)),
         "match_key_frame_loop_peer": entry(t_peer, S * F * K, "lock-candidates/s", 1),
+        "match_key_frame_stillest_tie_break": entry(t_still, S * F * K, "lock-candidates/s", max(3, repeats)),
         "project_key_frame": entry(t_proj, S * F * K * (L + 1), "points/s", max(1, repeats)),
     }
     ratios = {
         "match_key_frame_loop_peer/match_key_frame": t_peer / t_fast,
         "match_target_50ms/match_key_frame": 0.050 / t_fast,
+        "match_key_frame_stillest_tie_break/match_key_frame": t_still / t_fast,
+        "match_key_frame_loop_peer/match_key_frame_stillest_tie_break": t_peer / t_still,
     }
     info = {
         "database": f"{S} units x {F} frames x {K} locks x {L} segments (synthetic)",

@@ -101,6 +101,9 @@ class Projection:
     roots: (K, 3) float64, world-space root of each lock (first unit, first frame), to
         find each lock's nearest sketched lock
     lock_ids: K lock ids
+    hair_speed: (S, F) float32 or None, how fast the hair moves in each database frame
+        (the mean speed of every lock's points in the world, m/s), by which the matcher
+        breaks near-ties in favour of the stillest frame; None: not known
     """
 
     key_frames: np.ndarray
@@ -110,6 +113,7 @@ class Projection:
     behind: np.ndarray
     roots: np.ndarray
     lock_ids: tuple
+    hair_speed: np.ndarray | None = None
 
     @property
     def n_units(self) -> int:

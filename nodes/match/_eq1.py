@@ -10,6 +10,8 @@ uint16, and the sums over segments run over contiguous rows of the (K, L, N) lay
 That gives each candidate's error to within 2 codes per segment; the few candidates
 whose screened sum lies within that margin of the best are then re-scored exactly in
 float64 from the projected points, so the winner and its error are exactly Eq. 1's.
+Among candidates within a tolerance of that best error, the stillest may win instead
+(``search``'s ``tie_tolerance``): see match.find.
 """
 
 from __future__ import annotations
@@ -54,12 +56,16 @@ def screen(codes: np.ndarray, locks: np.ndarray, sketch_codes: np.ndarray) -> tu
     return acc, mx
 
 
-def search(codes, exact_angles, locks, sketch_angles, th):
+def search(codes, exact_angles, locks, sketch_angles, th, *, hair_speed=None, tie_tolerance=0.0):
     """The Eq. 1 winner over all N candidates for the given sketched locks jointly.
 
     codes: (K, L, N) uint16; locks: (J,) int64 lock indices; sketch_angles: (J, L)
     float64; exact_angles(cands (C,) int64, locks) -> (C, J, L) float64 db angles;
     th: radians.
+    hair_speed: (N,) float or None, each candidate's hair speed; tie_tolerance: radians.
+        With both, the candidates under th whose Eq. 1 error is within tie_tolerance of
+        the best are equally good, and the stillest of them wins (equal speeds: the
+        smaller error, then the first).
     returns: (n, error, under_threshold): the winning candidate, its Eq. 1 error (mean
         over the J*L segments) and whether every segment is under th; with no candidate
         under th, the smallest-error candidate and False
@@ -98,11 +104,48 @@ def search(codes, exact_angles, locks, sketch_angles, th):
                         i2 = int(np.flatnonzero(ok2)[np.argmin(e2[ok2])])
                         if e2[i2] < best_e or (e2[i2] == best_e and more[i2] < best_n):
                             best_n, best_e = int(more[i2]), float(e2[i2])
+            if hair_speed is not None and tie_tolerance > 0:
+                best_n, best_e = _stillest_near(
+                    a, exact, best_n, best_e, tie_tolerance, np.asarray(hair_speed), per_sum, margin
+                )
             return best_n, best_e, True
     cands = np.flatnonzero(acc <= int(acc.min()) + margin)
     err, _ = exact(cands)
     w = int(np.argmin(err))
     return int(cands[w]), float(err[w]), False
+
+
+STILL_BATCH = 64  # candidates scored exactly at a time, stillest first
+
+
+def _stillest_near(screened, exact, best_n, best_e, tolerance, speed, per_sum, margin) -> tuple[int, float]:
+    """The stillest candidate under th whose exact error is within ``tolerance`` of
+    ``best_e`` (equal speeds: the smaller error, then the first).
+
+    screened: (N,) uint32 screened sums (those over th's code limit set to the maximum);
+    speed: (N,) float. Every candidate exactly within the tolerance has a screened sum
+    within the margin of (best_e + tolerance), as for the best itself; those are scored
+    exactly stillest first, a batch at a time, until one qualifies, so a database of
+    many near-ties costs a batch or two, not all of them.
+    """
+    near = np.flatnonzero(screened <= int(np.ceil((best_e + tolerance) * per_sum)) + margin)
+    order = near[np.lexsort((near, speed[near]))]
+    for start in range(0, len(order), STILL_BATCH):
+        batch = order[start : start + STILL_BATCH]
+        err, ok = exact(batch)
+        good = ok & (err <= best_e + tolerance)
+        if not good.any():
+            continue
+        slowest = speed[batch[good]].min()
+        rest = order[start + STILL_BATCH :]
+        tied = rest[: int(np.searchsorted(speed[rest], slowest, side="right"))]  # same speed, further on
+        if len(tied):
+            e2, ok2 = exact(tied)
+            batch, err, good = np.r_[batch, tied], np.r_[err, e2], np.r_[good, ok2 & (e2 <= best_e + tolerance)]
+        cand, cerr = batch[good], err[good]
+        w = np.lexsort((cand, cerr, speed[cand]))[0]
+        return int(cand[w]), float(cerr[w])
+    return best_n, best_e  # not reached: the best is within its own tolerance
 
 
 def exact_angles_from_uv(uv: np.ndarray):

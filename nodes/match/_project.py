@@ -61,3 +61,25 @@ def project_database(points: np.ndarray, cam: Camera, progress=None) -> tuple[np
             if progress is not None:
                 progress(min(S, starts[done - 1] + step) / S)
     return uv, codes, behind
+
+
+def hair_speeds(points: np.ndarray, fps: float) -> np.ndarray:
+    """How fast the hair moves in each database frame.
+
+    points: (S, F, K, L+1, 3) float world centerline points; fps: the database's frames
+    per second.
+    returns: (S, F) float32, the mean over every lock's points of their speed in the
+        world, m/s, differentiated along each unit's frames (central differences,
+        one-sided at the unit's ends). In the world, not relative to the head: a unit's
+        head motion is replayed by the shot around its key frame, so a frame whose head
+        swings is not a still one.
+    """
+    S, F, K, P, _ = points.shape
+    if F < 2:
+        return np.zeros((S, F), np.float32)
+    out = np.empty((S, F), np.float32)
+    step = max(1, CHUNK_POINTS // max(1, F * K * P))
+    for s0 in range(0, S, step):
+        vel = np.gradient(np.asarray(points[s0 : s0 + step], np.float32), 1.0 / float(fps), axis=1)
+        out[s0 : s0 + step] = np.linalg.norm(vel, axis=-1).mean(axis=(-1, -2))
+    return out

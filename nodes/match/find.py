@@ -11,6 +11,17 @@ no candidate is under ``th``, the smallest-error one is still chosen, flagged
 (``under_threshold`` false) and warned about; every choice goes into ``report.json``.
 With ``strict`` that case is refused instead: a ``NodeInputError`` naming the key frame,
 the lock, the best error found and ``th``.
+
+Beyond the paper, near-ties go to the stillest frame: a sketch says nothing of the locks
+it leaves out, and those take the chosen frame's shape and motion. Eq. 1's best alone
+is often a frame in a gust that happens to hold the drawn locks a hair closer, with the
+rest of the hair blown about: head_turn's first key frame draws three bangs at rest,
+and its best frame (Eq. 1 error 0.082 rad) had every other lock 41 mm from rest, where
+frames 0.009 rad worse hold all the hair at rest. So every candidate under ``th``
+within ``tie_tolerance`` of the best error counts as equally good, and the one whose
+hair moves least (``Projection.hair_speed``; in the world, since the shot replays the
+unit's head motion around its key frame) is chosen. The
+deform still bends the drawn locks onto their strokes; 0 gives the paper's choice.
 """
 
 from __future__ import annotations
@@ -23,8 +34,12 @@ from hairgraph.types.sketch import ANGLE_QUANTA, MatchResult, Projection, Sketch
 from ._eq1 import exact_angles_from_uv, search
 
 
-def match_all(projection: Projection, sketches: Sketches, th: float, mode: str, progress=None) -> MatchResult:
-    """Eq. 1 choices for every key and lock (see the node's doc). Arrays (M, K)."""
+def match_all(
+    projection: Projection, sketches: Sketches, th: float, mode: str, progress=None, tie_tolerance: float = 0.0
+) -> MatchResult:
+    """Eq. 1 choices for every key and lock (see the node's doc). Arrays (M, K).
+    tie_tolerance: radians; with the projection's hair speeds, the stillest candidate
+    within it of the best error wins (0: the best)."""
     M = sketches.n_keys
     K = len(projection.lock_ids)
     F = projection.frames_per_unit
@@ -36,18 +51,20 @@ def match_all(projection: Projection, sketches: Sketches, th: float, mode: str, 
     follows = np.zeros((M, K), np.int64)
     S = projection.uv.shape[1]
     unit_err = np.full((M, S, K), np.nan, np.float32)
+    speed = None if projection.hair_speed is None else np.asarray(projection.hair_speed).reshape(-1)
+    still = {"hair_speed": speed, "tie_tolerance": float(tie_tolerance)}
     for m, sk in enumerate(sketches.sketches):
         codes = projection.codes[m]
         exact = exact_angles_from_uv(projection.uv[m])
         ang = sk.angles()  # (J, L)
         idx = sk.lock_index
         if mode == "joint":
-            n, e, ok = search(codes, exact, idx, ang, th)
+            n, e, ok = search(codes, exact, idx, ang, th, **still)
             picks = [(n, e, ok)] * len(idx)
         else:
             picks = []
             for j in range(len(idx)):
-                picks.append(search(codes, exact, idx[j : j + 1], ang[j : j + 1], th))
+                picks.append(search(codes, exact, idx[j : j + 1], ang[j : j + 1], th, **still))
                 if progress is not None:
                     progress((m + (j + 1) / len(idx)) / M)
         unit_err[m][:, idx] = unit_errors(codes, idx, ang, F).T
@@ -97,7 +114,13 @@ def unit_errors(codes: np.ndarray, locks: np.ndarray, sketch_angles: np.ndarray,
     return (per_unit / (L * ANGLE_QUANTA / (2.0 * np.pi))).astype(np.float32)
 
 
-@node("match.find", version=3, category="Match", migrations={2: lambda p: {**p, "strict": False}})
+@node(
+    "match.find",
+    version=4,
+    category="Match",
+    # a graph saved before the tie-break keeps Eq. 1's best, as it was computed then
+    migrations={2: lambda p: {**p, "strict": False}, 3: lambda p: {**p, "tie_tolerance": 0.0}},
+)
 class MatchFind:
     """Paper Eq. 1: each key frame's (unit, frame) per sketched lock, or jointly.
 
@@ -113,9 +136,16 @@ class MatchFind:
         False,
         doc="refuse a sketched lock that no database frame matches within th (false: use the closest, flagged)",
     )
+    tie_tolerance = Param(
+        0.01,
+        min=0.0,
+        max=0.5,
+        unit="rad",
+        doc="frames within this of the best Eq. 1 error are equally good; the stillest wins (0: the best)",
+    )
     matches = Out(MatchResult, doc="the chosen unit and frame per key frame and lock")
 
-    def compute(self, projection, sketches, *, th, mode, strict=False, ctx):
+    def compute(self, projection, sketches, *, th, mode, strict=False, tie_tolerance=0.0, ctx):
         if not np.array_equal(projection.key_frames, sketches.frames):
             raise NodeInputError("projection: made from other sketches (key frames differ); wire the same sketch.load")
         if tuple(projection.lock_ids) != tuple(sketches.lock_ids):
@@ -124,7 +154,9 @@ class MatchFind:
             raise NodeInputError(
                 f"sketches: {sketches.n_links} segments per lock, the database {projection.codes.shape[2]}"
             )
-        res = match_all(projection, sketches, th, mode, progress=lambda f: ctx.progress(f, "Eq. 1"))
+        res = match_all(
+            projection, sketches, th, mode, progress=lambda f: ctx.progress(f, "Eq. 1"), tie_tolerance=tie_tolerance
+        )
         if strict:
             rejected = np.argwhere(res.sketched & ~res.under_threshold)  # (n, 2) key index, lock, row-major
             if len(rejected):

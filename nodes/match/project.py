@@ -4,6 +4,8 @@ For each key sketch's camera, every centerline point of every unit, frame and lo
 projected (pinhole, pixels from the top left, v down), vectorised over the whole
 database; the segment angles are kept as uint16 codes in a segment-major layout that
 ``match.find`` screens quickly. Points behind a camera are counted and warned about.
+Each database frame's hair speed goes with them: the matcher prefers the stillest of
+equally good frames.
 """
 
 from __future__ import annotations
@@ -16,14 +18,15 @@ from hairgraph.types.animation import CameraError
 from hairgraph.types.sketch import Projection, Sketches
 
 from ..common.digest import digest
-from ._project import project_database
+from ._project import hair_speeds, project_database
 
 
-@node("match.project", version=1, category="Match")
+@node("match.project", version=2, category="Match")
 class MatchProject:
     """Project the database's centerlines into each key camera.
 
-    Output arrays: uv (M, S, F, K, L+1, 2) float32 pixels; codes (M, K, L, S*F) uint16.
+    Output arrays: uv (M, S, F, K, L+1, 2) float32 pixels; codes (M, K, L, S*F) uint16;
+    hair_speed (S, F) float32, m/s, each frame's mean hair speed (world space).
     """
 
     db = In(MotionDB, doc="the motion database: S units x F frames x K locks")
@@ -65,6 +68,11 @@ class MatchProject:
             if behind[m]:
                 ctx.warn(f"key frame {sk.frame}: {behind[m]} database points lie behind the camera")
         roots = np.asarray(db.points[0, 0, :, 0], np.float64)
+        speed_key = digest(points_digest, float(db.fps), prefix=b"speed|")
+        speeds = ctx.lookup_piece(speed_key)
+        if speeds is None:
+            speeds = hair_speeds(db.points, db.fps)
+            ctx.store_piece(speed_key, speeds, disk=False)
         return {
             "projection": Projection(
                 key_frames=sketches.frames,
@@ -74,5 +82,6 @@ class MatchProject:
                 behind=behind,
                 roots=roots,
                 lock_ids=tuple(db.lock_ids),
+                hair_speed=speeds,
             )
         }

@@ -1,5 +1,7 @@
 """match.find: the key frames' units and frames retrieved, unsketched locks following, the threshold rule."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -90,3 +92,84 @@ def test_strict_passes_when_every_lock_is_under_threshold(setup):
     mr = MatchFind().compute(proj, sk, th=0.6, mode="joint", strict=True, ctx=ctx)["matches"]
     assert mr.under_threshold[mr.sketched].all() and not ctx.warnings
     assert (mr.sequence[0, 1], mr.frame[0, 1]) == truth[0]
+
+
+def _joint_errors(proj, sk, m, th):
+    """Every candidate's exact Eq. 1 error for key m's sketched locks jointly: (N,), (N,) bool."""
+    exact = exact_angles_from_uv(proj.uv[m])
+    s = sk.sketches[m]
+    err, ok = eq1(s.angles()[None], exact(np.arange(proj.uv.shape[1] * proj.uv.shape[2]), s.lock_index), th)
+    return err.mean(axis=1), ok.all(axis=1)
+
+
+def _with_speeds(proj, speed):
+    return dataclasses.replace(proj, hair_speed=np.asarray(speed, np.float32).reshape(proj.uv.shape[1:3]))
+
+
+def test_near_ties_go_to_the_stillest_frame_and_no_further(setup):
+    """Within tie_tolerance of Eq. 1's best error, the frame whose hair moves least wins;
+    a stiller frame further off never does, and 0 gives Eq. 1's best (the paper). A
+    loose th lets many frames qualify in this small random database."""
+    _, sk, proj, truth = setup
+    th = 3.0
+    e, ok = _joint_errors(proj, sk, 0, th)
+    order = np.flatnonzero(ok)[np.argsort(e[ok], kind="stable")]
+    best, second, far = order[0], order[1], order[len(order) // 2]
+    gap, far_gap = e[second] - e[best], e[far] - e[best]
+    assert 0 < gap < far_gap and best == truth[0][0] * 5 + truth[0][1]
+    speed = np.full(e.shape, 0.5)
+    speed[best], speed[second], speed[far] = 1.0, 0.2, 0.0
+    still = _with_speeds(proj, speed)
+
+    def chosen(tol):
+        mr = MatchFind().compute(still, sk, th=th, mode="joint", tie_tolerance=tol, ctx=CTX)["matches"]
+        k = int(sk.sketches[0].lock_index[0])
+        return int(mr.sequence[0, k]) * 5 + int(mr.frame[0, k]), float(mr.error[0, k])
+
+    assert chosen(0.0) == (best, pytest.approx(e[best]))
+    assert chosen(0.5 * gap)[0] == best  # the second is not within the tolerance
+    assert chosen(0.5 * (gap + far_gap)) == (second, pytest.approx(e[second]))
+    assert chosen(1.01 * far_gap)[0] == far
+    # without hair speeds (a projection made elsewhere) there is nothing to break ties by
+    unknown = dataclasses.replace(proj, hair_speed=None)
+    mr = MatchFind().compute(unknown, sk, th=th, mode="joint", tie_tolerance=1.0, ctx=CTX)["matches"]
+    assert mr.sequence[0, sk.sketches[0].lock_index[0]] == truth[0][0]
+
+
+@pytest.mark.parametrize("mode", ["per_lock", "joint"])
+def test_the_tie_break_finds_what_scoring_every_candidate_finds(setup, mode):
+    """The screened search's stillest-within-tolerance choice is the one an exhaustive
+    pass over every candidate gives, for random hair speeds."""
+    _, sk, proj, _ = setup
+    rng = np.random.default_rng(3)
+    speed = rng.random(proj.uv.shape[1] * proj.uv.shape[2])
+    still = _with_speeds(proj, speed)
+    tol, th = 0.05, 3.0
+    mr = MatchFind().compute(still, sk, th=th, mode=mode, tie_tolerance=tol, ctx=CTX)["matches"]
+    for m, s in enumerate(sk.sketches):
+        exact = exact_angles_from_uv(proj.uv[m])
+        groups = [s.lock_index] if mode == "joint" else [s.lock_index[j : j + 1] for j in range(len(s.lock_index))]
+        for j, locks in enumerate(groups):
+            angles = s.angles() if mode == "joint" else s.angles()[j : j + 1]
+            err, ok = eq1(angles[None], exact(np.arange(len(speed)), locks), th)
+            e, o = err.mean(axis=1), ok.all(axis=1)
+            near = np.flatnonzero(o & (e <= e[o].min() + tol))
+            want = near[np.lexsort((near, e[near], speed[near]))[0]]
+            k = int(locks[0])
+            assert int(mr.sequence[m, k]) * 5 + int(mr.frame[m, k]) == want
+
+
+def test_a_graph_saved_before_the_tie_break_keeps_eq1s_best(tmp_path):
+    import json
+
+    import hairgraph
+    from tests.conftest import ROOT
+
+    doc = json.loads((ROOT / "graphs" / "head_turn.hgraph").read_text(encoding="utf-8"))
+    find = doc["nodes"]["find"]
+    assert find["type_version"] == 4 and find["params"]["tie_tolerance"] > 0
+    find["type_version"] = 3
+    del find["params"]["tie_tolerance"]
+    old = tmp_path / "head_turn.hgraph"
+    old.write_text(json.dumps(doc), encoding="utf-8")
+    assert hairgraph.load(old).get("find.tie_tolerance") == 0.0
