@@ -96,18 +96,34 @@ def test_shipped_graph_keeps_hair_outside_and_lands_on_its_sketches(name, may_wa
     assert q.key_frames_shown(shown, sketches.frames.tolist())["shown"] == [True] * sketches.n_keys
 
 
-def test_per_lock_matching_keeps_roots_on_the_scalp_with_head_moves():
+@pytest.mark.parametrize(
+    "mode, kinds", [("per_lock", ["wind", "head_move"]), ("per_lock", ["head_move"]), ("joint", ["head_move"])]
+)
+def test_head_moves_keep_every_root_on_the_scalp_and_the_keys_on_their_sketches(mode, kinds):
+    """A database whose designs move the head: the shot replays the matched units' head
+    motion, and every root stays on the shot's scalp on every frame (at the units'
+    fractional frames, between two units, and per lock, where the locks of one key frame
+    show different frames of their units), and the key frames still land on their
+    sketches. Until 2026-12-24 the head was taken at the nearest whole frame of lock 0
+    and per-lock frames rode on other frames' heads: roots 17 mm (joint) and 46-65 mm
+    (per lock) off the scalp with head moves alone."""
     g = hairgraph.load(ROOT / "graphs" / "wind_demo.hgraph")
     for k, v in overrides_of(ROOT / "graphs" / "wind_demo.hgraph").items():
         if k.startswith(("impulses.", "sim.")):
             g.set(k, v)
-    g.set("impulses.grid_kinds", ["wind", "head_move"])
-    g.set("find.mode", "per_lock")
-    r = Evaluator(g).evaluate(["transition.animation", "strands.model", "find.matches", "sim.db"])
+    g.set("impulses.grid_kinds", kinds)
+    g.set("find.mode", mode)
+    r = Evaluator(g).evaluate(["transition.animation", "strands.model", "find.matches", "sim.db", "sketches.sketches"])
     assert r.ok, r.errors
-    anim, model, mt, db = (
+    anim, model, mt, db, sketches = (
         r.outputs[n][p]
-        for n, p in (("transition", "animation"), ("strands", "model"), ("find", "matches"), ("sim", "db"))
+        for n, p in (
+            ("transition", "animation"),
+            ("strands", "model"),
+            ("find", "matches"),
+            ("sim", "db"),
+            ("sketches", "sketches"),
+        )
     )
     moves = db.head_pose[mt.sequence].reshape(-1, 4, 4)
     assert (
@@ -117,6 +133,10 @@ def test_per_lock_matching_keeps_roots_on_the_scalp_with_head_moves():
         np.einsum("tij,kj->tki", anim.head_pose[:, :3, :3], model.rest_points[:, 0]) + anim.head_pose[:, None, :3, 3]
     )
     assert np.abs(anim.points[:, :, 0] - roots).max() < 1e-5  # every root on the shot's scalp, every frame
+    warned = warned_locks(r.stats)
+    for row in q.sketch_fit(anim, sketches)["rows"]:
+        if (row["key_frame"], row["lock"]) not in warned:
+            assert row["px_root"] < 1.0, row
 
 
 def test_a_key_sketch_of_hair_at_rest_leaves_the_undrawn_locks_at_rest():

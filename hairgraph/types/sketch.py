@@ -182,7 +182,8 @@ class DeformedUnits:
     points: (M, F, K, L+1, 3) float64, world space, root first; segment lengths equal
         the database unit's
     boundary: (M, F, K, L+1, 2, 3) float64, left/right boundary points, world space
-    head_pose: (M, F, 4, 4) float64, the head per frame (from the first sketched lock's unit)
+    head_pose: (M, F, 4, 4) float64, the shot's head over each key's unit, on lock 0's
+        frames (the first sketched lock's unit's head; see ``common.unit_heads``)
     key_offset: (M, K) int64, the unit frame shown at the key frame (match.find's frame)
     sequence: (M, K) int64, the database unit each lock's frames come from
     angle_offsets: (M, K, L) float64, the RBF correction (rad) applied at the key frame

@@ -2,8 +2,9 @@
 
 For each key frame and each lock, the unit ``match.find`` chose is taken from the
 database. Every lock's unit is first re-attached to the shot's head (the lead sketched
-lock's unit's head pose): its motion relative to its own unit's head is kept, so roots
-stay on the scalp whatever each lock matched. For a sketched lock, the discrepancies
+lock's unit's head pose, each frame onto the head of the shot time it plays at:
+``common.unit_heads``): its motion relative to its own unit's head is kept, so roots
+stay on the scalp whatever unit and frame each lock matched. For a sketched lock, the discrepancies
 between the sketch's segment angles and the matched pose's, both in Eq. 1's measure
 (the projected polyline resampled at equal image arc length, as strokes are), are
 spread along the lock by Gaussian RBFs of width ``r`` (Eq. 3); the corrected angles,
@@ -29,6 +30,7 @@ from ..common.arc_length import resample_equal_arc
 from ..common.colliders import keep_poses_outside, pose_clearance
 from ..common.digest import digest
 from ..common.key_spans import keys_shown
+from ..common.unit_heads import attached_heads, shot_head_track
 from ._fit import HeadFrame, apply_segment_rotations, fit_to_stroke, segment_rotations
 from ._rbf import rbf_correction
 
@@ -37,13 +39,14 @@ def reattach(points: np.ndarray, boundary: np.ndarray, own: np.ndarray, shot: np
     """Move each lock's poses from its own unit's head onto the shot's head.
 
     points: (K, F, P, 3), boundary: (K, F, P, 2, 3) float64 world; own: (K, F, 4, 4) each
-    lock's unit head pose; shot: (F, 4, 4) the shot's head pose
+    lock's unit head pose; shot: (K, F, 4, 4) the shot's head each lock's frame rides on
+    (``common.unit_heads.attached_heads``)
     returns: points, boundary, the same shapes: shot @ own^-1 applied per lock and frame
     """
-    same = np.all(np.abs(own - shot[None]) < 1e-7, axis=(1, 2, 3))
+    same = np.all(np.abs(own - shot) < 1e-7, axis=(1, 2, 3))
     if np.all(same):
         return points, boundary
-    T = np.einsum("fij,kfjl->kfil", shot, np.linalg.inv(own))  # (K, F, 4, 4)
+    T = np.einsum("kfij,kfjl->kfil", shot, np.linalg.inv(own))  # (K, F, 4, 4)
     R, t = T[..., :3, :3], T[..., :3, 3]
     p2 = np.einsum("kfij,kfpj->kfpi", R, points) + t[:, :, None]
     b2 = np.einsum("kfij,kfpsj->kfpsi", R, boundary) + t[:, :, None, None]
@@ -113,7 +116,9 @@ def _prepare_key(db: MotionDB, sketch, seq, frm, sketched, lead: int, r: float, 
     lk = np.arange(K)
     pts = np.asarray(db.points[seq, :, lk], np.float64)  # (K, F, P, 3)
     bnd = np.asarray(db.boundary[seq, :, lk], np.float64)  # (K, F, P, 2, 3)
-    shot_head = np.asarray(db.head_pose[seq[lead]], np.float64)  # (F, 4, 4)
+    # every lock's frames onto the shot's head at the shot times they play at, so roots
+    # stay on the scalp however the locks' matched frames differ
+    shot_head = attached_heads(shot_head_track(db.head_pose[seq[lead]], frm, lead), frm)  # (K, F, 4, 4)
     pts, bnd = reattach(pts, bnd, np.asarray(db.head_pose[seq], np.float64), shot_head)
     clear = pose_clearance(db.clearance) if db.clearance is not None else np.zeros((K, P))
     prep = {"camera": cam, "pts": pts, "bnd": bnd, "shot_head": shot_head, "clear": clear}
@@ -134,7 +139,7 @@ def _prepare_key(db: MotionDB, sketch, seq, frm, sketched, lead: int, r: float, 
         seg = spacing[..., None] * np.stack([np.cos(theta), np.sin(theta)], axis=-1)
         target = np.concatenate([root_uv[:, None], root_uv[:, None] + np.cumsum(seg, axis=1)], axis=1)
         prep.update(fkey=fkey, key_pts=key_pts, spacing=spacing)
-        prep["fit"] = (key_pts, target, shot_head[fkey], clear[ks])
+        prep["fit"] = (key_pts, target, shot_head[ks, fkey], clear[ks])
     return prep
 
 
@@ -167,8 +172,7 @@ def _finish_key(db: MotionDB, prep: dict, fitted) -> tuple:
                     )
                 )
     if db.colliders is not None:
-        head = np.broadcast_to(prep["shot_head"], (K, F, 4, 4))
-        pts, bnd = keep_poses_outside(pts, bnd, head, db.colliders, prep["clear"][:, None])
+        pts, bnd = keep_poses_outside(pts, bnd, prep["shot_head"], db.colliders, prep["clear"][:, None])
     return pts.transpose(1, 0, 2, 3), bnd.transpose(1, 0, 2, 3, 4), prep["offsets"], trouble
 
 
@@ -208,7 +212,7 @@ def key_digest(shared: str, db: MotionDB, sketch, seq, frm, sketched, lead: int)
     )
 
 
-@node("deform.rbf", version=4, category="Deform", frame_aware=True)
+@node("deform.rbf", version=5, category="Deform", frame_aware=True)
 class DeformRBF:
     """Paper Eq. 3: bend each key frame's matched unit onto its sketch, lengths kept, hair
     outside the head.
@@ -264,7 +268,7 @@ class DeformRBF:
                 pieces[m] = {"points": points, "boundary": boundary, "offsets": offsets, "trouble": trouble}
                 ctx.store_piece(digests[m], pieces[m])
         for m, sk in enumerate(sketches.sketches):
-            head[m] = db.head_pose[matches.sequence[m, keys[m][4]]]
+            head[m] = shot_head_track(db.head_pose[matches.sequence[m, keys[m][4]]], matches.frame[m], keys[m][4])
             if m not in pieces:  # a key frame no requested frame shows: not made
                 pts[m], bnd[m], offs[m] = np.nan, np.nan, np.nan
                 continue

@@ -12,8 +12,10 @@ out and the hair then settles back to the modelled style (the rest pose every de
 starts from) over ``settle_frames``, eased by the same S(t). Blends, in-betweens and the
 settling are then kept outside the head and the user colliders the hair model carries
 (``keep_outside``, segment lengths kept; poses already outside are left bit for bit, so
-the key frames stay on their sketches). The camera per frame comes from the camera
-track, whose length is the shot's.
+the key frames stay on their sketches). Where the units' heads move, the poses are
+sampled and blended relative to the head each lock rides on and put on the shot's head
+(interpolated at the same fractional frame) at the end, so every root stays on the
+scalp. The camera per frame comes from the camera track, whose length is the shot's.
 """
 
 from __future__ import annotations
@@ -28,6 +30,7 @@ from hairgraph.types.sketch import DeformedUnits
 
 from ..common.colliders import keep_poses_outside, pose_clearance
 from ..common.key_spans import surrounding_keys
+from ..common.unit_heads import attached_heads
 from ._blend import blend_frames, blend_head, blend_poses, transition_s
 
 
@@ -63,17 +66,39 @@ def assemble(units: DeformedUnits, n_frames: int, cs: list[float], rate: float =
     if frames is not None:
         a, b, w, t = a[frames], b[frames], w[frames], t[frames]
     lk = np.arange(K)
+    heads = np.asarray(units.head_pose, np.float64)
+    # A unit whose head moves is blended in head space: each lock's frames taken off the
+    # head they ride on (common.unit_heads), sampled and blended there, and put on the
+    # shot's head at the end, so every root stays on the scalp, whatever frame each lock
+    # shows, at fractional frames and between two units. One head for every unit and
+    # frame (a still head: most databases) leaves the world poses as they are, bit for bit.
+    moving = not np.allclose(heads, heads[:1, :1], rtol=0.0, atol=1e-12)
+    points, boundary = units.points, units.boundary
+    if moving:
+        ride = np.stack([attached_heads(heads[m], units.key_offset[m]) for m in range(M)])  # (M, K, F, 4, 4)
+        ride = ride.transpose(0, 2, 1, 3, 4)  # (M, F, K, 4, 4), as the points
+        inv = np.linalg.inv(ride)
+        R, p = inv[..., None, :3, :3], inv[..., None, :3, 3]
+        points = np.einsum("mfkpij,mfkpj->mfkpi", R, np.asarray(points, np.float64)) + p
+        boundary = np.einsum("mfkpij,mfkpsj->mfkpsi", R, np.asarray(boundary, np.float64)) + p[..., None, :]
 
     def sample(unit):  # the unit's (fractional) frame each lock shows at each shot frame
         x = np.clip(units.key_offset[unit] + rate * (t - kf[unit])[:, None], 0, F - 1)  # (T, K)
         i0 = np.floor(x).astype(np.int64)
         i1 = np.minimum(i0 + 1, F - 1)
         u = unit[:, None]
-        p0, p1 = units.points[u, i0, lk[None]], units.points[u, i1, lk[None]]
-        b0, b1 = units.boundary[u, i0, lk[None]], units.boundary[u, i1, lk[None]]
+        p0, p1 = points[u, i0, lk[None]], points[u, i1, lk[None]]
+        b0, b1 = boundary[u, i0, lk[None]], boundary[u, i1, lk[None]]
         if rate == 1.0:  # whole frames: no blending, the exact simulated poses
             return p0, b0
         return blend_poses(p0, p1, b0, b1, x - i0)
+
+    def head_at(unit):  # the shot's head over the unit, at lock 0's (fractional) frame
+        x = np.clip(units.key_offset[unit, 0] + rate * (t - kf[unit]), 0, F - 1)
+        if not moving:
+            return heads[unit, np.rint(x).astype(np.int64)]
+        i0 = np.floor(x).astype(np.int64)
+        return blend_head(heads[unit, i0], heads[unit, np.minimum(i0 + 1, F - 1)], x - i0)
 
     pa, ba = sample(a)
     pb, bb = sample(b)
@@ -81,9 +106,11 @@ def assemble(units: DeformedUnits, n_frames: int, cs: list[float], rate: float =
     # transitions keep their units' poses exactly
     mix = np.flatnonzero(w > 0)
     pts, bnd = blend_frames(pa, ba, pb[mix], bb[mix], w[mix], mix)
-    lead_a = np.clip(np.rint(units.key_offset[a, 0] + rate * (t - kf[a])).astype(np.int64), 0, F - 1)
-    lead_b = np.clip(np.rint(units.key_offset[b, 0] + rate * (t - kf[b])).astype(np.int64), 0, F - 1)
-    head = blend_head(units.head_pose[a, lead_a], units.head_pose[b, lead_b], w)
+    head = blend_head(head_at(a), head_at(b), w)
+    if moving:
+        R, p = head[:, None, None, :3, :3], head[:, None, None, :3, 3]
+        pts = np.einsum("tkpij,tkpj->tkpi", R, pts) + p
+        bnd = np.einsum("tkpij,tkpsj->tkpsi", R, bnd) + p[..., None, :]
     return pts, bnd, head
 
 
@@ -135,7 +162,7 @@ def settle(
 
 @node(
     "timeline.transition",
-    version=3,
+    version=4,
     category="Timeline",
     frame_aware=True,
     migrations={1: lambda p: {**p, "settle_frames": 0}},
