@@ -139,16 +139,20 @@ def test_head_moves_keep_every_root_on_the_scalp_and_the_keys_on_their_sketches(
             assert row["px_root"] < 1.0, row
 
 
-def test_a_key_sketch_of_hair_at_rest_leaves_the_undrawn_locks_at_rest():
-    """head_turn's first key frame draws three bangs as they hang at rest. Eq. 1's best
-    frame for them alone was one in a gust, 0.009 rad closer, which flung every lock the
-    sketch leaves out (45 mm from rest on average, 29 cm at worst); the tie-break to the
-    stillest of equally good frames keeps them at rest. Saved with the tie-break off,
-    the graph gives the gust again."""
+@pytest.mark.parametrize("name, at_most_mm", [("head_turn", 0.01), ("second_character", 3.0)])
+def test_a_key_sketch_of_hair_at_rest_leaves_the_undrawn_locks_at_rest(name, at_most_mm):
+    """The first key frames of head_turn and second_character draw a few bangs as they
+    hang at rest. Eq. 1's best frame for them alone was one in a gust, a hundredth of a
+    radian closer, which flung every lock the sketch leaves out (45 and 37 mm from rest
+    on average, 29 and 22 cm at worst); the tie-break to the stillest of equally good
+    frames keeps them at rest (second_character's strokes match no frame under th, and
+    the tie-break applies to the closest ones alike). With the tie-break off (as a graph
+    saved before it loads) the gust comes back."""
 
     def undrawn_from_rest(tolerance):
-        g = hairgraph.load(ROOT / "graphs" / "head_turn.hgraph")
-        g.set("find.tie_tolerance", tolerance)
+        g = hairgraph.load(ROOT / "graphs" / f"{name}.hgraph")
+        if tolerance is not None:
+            g.set("find.tie_tolerance", tolerance)
         r = Evaluator(g).evaluate(["transition.animation", "strands.model", "sketches.sketches"])
         assert r.ok, r.errors
         anim, model = r.outputs["transition"]["animation"], r.outputs["strands"]["model"]
@@ -158,7 +162,5 @@ def test_a_key_sketch_of_hair_at_rest_leaves_the_undrawn_locks_at_rest():
         head_space = (np.asarray(anim.points[first.frame], np.float64) - pose[:3, 3]) @ pose[:3, :3]
         return np.linalg.norm(head_space[undrawn] - model.rest_points[undrawn], axis=-1)
 
-    assert (
-        undrawn_from_rest(hairgraph.load(ROOT / "graphs" / "head_turn.hgraph").get("find.tie_tolerance")).max() < 1e-3
-    )
+    assert undrawn_from_rest(None).mean() < at_most_mm * 1e-3  # as shipped
     assert undrawn_from_rest(0.0).mean() > 0.02

@@ -112,15 +112,23 @@ def search(codes, exact_angles, locks, sketch_angles, th, *, hair_speed=None, ti
     cands = np.flatnonzero(acc <= int(acc.min()) + margin)
     err, _ = exact(cands)
     w = int(np.argmin(err))
-    return int(cands[w]), float(err[w]), False
+    best_n, best_e = int(cands[w]), float(err[w])
+    if hair_speed is not None and tie_tolerance > 0:  # none under th: near-ties by error alone
+        best_n, best_e = _stillest_near(
+            acc, exact, best_n, best_e, tie_tolerance, np.asarray(hair_speed), per_sum, margin, under_th=False
+        )
+    return best_n, best_e, False
 
 
 STILL_BATCH = 64  # candidates scored exactly at a time, stillest first
 
 
-def _stillest_near(screened, exact, best_n, best_e, tolerance, speed, per_sum, margin) -> tuple[int, float]:
-    """The stillest candidate under th whose exact error is within ``tolerance`` of
-    ``best_e`` (equal speeds: the smaller error, then the first).
+def _stillest_near(
+    screened, exact, best_n, best_e, tolerance, speed, per_sum, margin, under_th: bool = True
+) -> tuple[int, float]:
+    """The stillest candidate under th (any candidate, when ``under_th`` is false: no
+    candidate is under th) whose exact error is within ``tolerance`` of ``best_e``
+    (equal speeds: the smaller error, then the first).
 
     screened: (N,) uint32 screened sums (those over th's code limit set to the maximum);
     speed: (N,) float. Every candidate exactly within the tolerance has a screened sum
@@ -133,7 +141,7 @@ def _stillest_near(screened, exact, best_n, best_e, tolerance, speed, per_sum, m
     for start in range(0, len(order), STILL_BATCH):
         batch = order[start : start + STILL_BATCH]
         err, ok = exact(batch)
-        good = ok & (err <= best_e + tolerance)
+        good = (ok | (not under_th)) & (err <= best_e + tolerance)
         if not good.any():
             continue
         slowest = speed[batch[good]].min()
@@ -141,7 +149,8 @@ def _stillest_near(screened, exact, best_n, best_e, tolerance, speed, per_sum, m
         tied = rest[: int(np.searchsorted(speed[rest], slowest, side="right"))]  # same speed, further on
         if len(tied):
             e2, ok2 = exact(tied)
-            batch, err, good = np.r_[batch, tied], np.r_[err, e2], np.r_[good, ok2 & (e2 <= best_e + tolerance)]
+            more = (ok2 | (not under_th)) & (e2 <= best_e + tolerance)
+            batch, err, good = np.r_[batch, tied], np.r_[err, e2], np.r_[good, more]
         cand, cerr = batch[good], err[good]
         w = np.lexsort((cand, cerr, speed[cand]))[0]
         return int(cand[w]), float(cerr[w])

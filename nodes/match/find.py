@@ -18,7 +18,8 @@ is often a frame in a gust that happens to hold the drawn locks a hair closer, w
 rest of the hair blown about: head_turn's first key frame draws three bangs at rest,
 and its best frame (Eq. 1 error 0.082 rad) had every other lock 41 mm from rest, where
 frames 0.009 rad worse hold all the hair at rest. So every candidate under ``th``
-within ``tie_tolerance`` of the best error counts as equally good, and the one whose
+within ``tie_tolerance`` of the best error counts as equally good (where none is under
+``th``: every candidate within it of the smallest error), and the one whose
 hair moves least (``Projection.hair_speed``; in the world, since the shot replays the
 unit's head motion around its key frame) is chosen. The
 deform still bends the drawn locks onto their strokes; 0 gives the paper's choice.
@@ -145,7 +146,7 @@ class MatchFind:
     )
     matches = Out(MatchResult, doc="the chosen unit and frame per key frame and lock")
 
-    def compute(self, projection, sketches, *, th, mode, strict=False, tie_tolerance=0.0, ctx):
+    def compute(self, projection, sketches, *, th, mode, strict=False, tie_tolerance=0.01, ctx):
         if not np.array_equal(projection.key_frames, sketches.frames):
             raise NodeInputError("projection: made from other sketches (key frames differ); wire the same sketch.load")
         if tuple(projection.lock_ids) != tuple(sketches.lock_ids):

@@ -136,15 +136,17 @@ def test_near_ties_go_to_the_stillest_frame_and_no_further(setup):
     assert mr.sequence[0, sk.sketches[0].lock_index[0]] == truth[0][0]
 
 
+@pytest.mark.parametrize("th", [3.0, 0.01], ids=["under_th", "none_under_th"])
 @pytest.mark.parametrize("mode", ["per_lock", "joint"])
-def test_the_tie_break_finds_what_scoring_every_candidate_finds(setup, mode):
+def test_the_tie_break_finds_what_scoring_every_candidate_finds(setup, mode, th):
     """The screened search's stillest-within-tolerance choice is the one an exhaustive
-    pass over every candidate gives, for random hair speeds."""
+    pass over every candidate gives, for random hair speeds; where no candidate is under
+    th, among every candidate within the tolerance of the smallest error."""
     _, sk, proj, _ = setup
     rng = np.random.default_rng(3)
     speed = rng.random(proj.uv.shape[1] * proj.uv.shape[2])
     still = _with_speeds(proj, speed)
-    tol, th = 0.05, 3.0
+    tol = 0.05
     mr = MatchFind().compute(still, sk, th=th, mode=mode, tie_tolerance=tol, ctx=CTX)["matches"]
     for m, s in enumerate(sk.sketches):
         exact = exact_angles_from_uv(proj.uv[m])
@@ -153,6 +155,9 @@ def test_the_tie_break_finds_what_scoring_every_candidate_finds(setup, mode):
             angles = s.angles() if mode == "joint" else s.angles()[j : j + 1]
             err, ok = eq1(angles[None], exact(np.arange(len(speed)), locks), th)
             e, o = err.mean(axis=1), ok.all(axis=1)
+            if not o.any():  # none under th: by error alone
+                o = np.ones_like(o)
+            assert mr.under_threshold[m, int(locks[0])] == (th > 1)
             near = np.flatnonzero(o & (e <= e[o].min() + tol))
             want = near[np.lexsort((near, e[near], speed[near]))[0]]
             k = int(locks[0])
