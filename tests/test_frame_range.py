@@ -242,3 +242,29 @@ def test_changing_c_rewrites_only_the_exported_frames_it_changes(tmp_path):
     for ext in ("png", "svg"):
         untouched = [f for f in written[ext] if os.stat(f).st_mtime_ns == 1_000_000_000]
         assert len(untouched) == frames_kept, ext
+
+
+def test_some_frames_of_a_head_moving_shot_are_those_of_the_whole_shot():
+    """Where the matched units' heads move, the transition blends relative to the head:
+    a request for some frames still gives those frames bit for bit (per-lock matching,
+    head-move designs only)."""
+    import hairgraph
+    from tests.support.small_graphs import overrides_of
+
+    def shot(frames=None):
+        g = hairgraph.load(WIND)
+        for k, v in overrides_of(WIND).items():
+            if k.startswith(("impulses.", "sim.")):
+                g.set(k, v)
+        g.set("impulses.grid_kinds", ["head_move"])
+        g.set("find.mode", "per_lock")
+        r = Evaluator(g).evaluate(["transition.animation"], frames=frames)
+        assert r.ok, r.errors
+        return r.outputs["transition"]["animation"]
+
+    some = [3, 10, 11, 57, 90]
+    whole, part = shot(), shot(some)
+    assert np.abs(whole.head_pose[:, :3, 3]).max() > 1e-3  # the head moves
+    assert np.array_equal(whole.points[some], part.points[some])
+    assert np.array_equal(whole.boundary[some], part.boundary[some])
+    assert np.array_equal(whole.head_pose[some], part.head_pose[some])

@@ -64,7 +64,8 @@ def search(codes, exact_angles, locks, sketch_angles, th, *, hair_speed=None, ti
     th: radians.
     hair_speed: (N,) float or None, each candidate's hair speed; tie_tolerance: radians.
         With both, the candidates under th whose Eq. 1 error is within tie_tolerance of
-        the best are equally good, and the stillest of them wins (equal speeds: the
+        the best (where none is under th: every candidate within it of the smallest
+        error) are equally good, and the stillest of them wins (equal speeds: the
         smaller error, then the first).
     returns: (n, error, under_threshold): the winning candidate, its Eq. 1 error (mean
         over the J*L segments) and whether every segment is under th; with no candidate
