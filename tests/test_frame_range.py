@@ -249,13 +249,10 @@ def test_some_frames_of_a_head_moving_shot_are_those_of_the_whole_shot():
     a request for some frames still gives those frames bit for bit (per-lock matching,
     head-move designs only)."""
     import hairgraph
-    from tests.support.small_graphs import overrides_of
+    from tests.support.small_graphs import shrink
 
     def shot(frames=None):
-        g = hairgraph.load(WIND)
-        for k, v in overrides_of(WIND).items():
-            if k.startswith(("impulses.", "sim.")):
-                g.set(k, v)
+        g = shrink(hairgraph.load(WIND), only=("impulses.", "sim."))
         g.set("impulses.grid_kinds", ["head_move"])
         g.set("find.mode", "per_lock")
         r = Evaluator(g).evaluate(["transition.animation"], frames=frames)

@@ -23,7 +23,7 @@ import hairgraph
 from hairgraph.evaluate import Evaluator
 from tests.conftest import ROOT
 from tests.support import quality as q
-from tests.support.small_graphs import overrides_of
+from tests.support.small_graphs import shrink
 from tests.support.tools import load_tool
 
 report = load_tool("quality_report")
@@ -107,10 +107,7 @@ def test_head_moves_keep_every_root_on_the_scalp_and_the_keys_on_their_sketches(
     sketches. Until 2026-12-24 the head was taken at the nearest whole frame of lock 0
     and per-lock frames rode on other frames' heads: roots 17 mm (joint) and 46-65 mm
     (per lock) off the scalp with head moves alone."""
-    g = hairgraph.load(ROOT / "graphs" / "wind_demo.hgraph")
-    for k, v in overrides_of(ROOT / "graphs" / "wind_demo.hgraph").items():
-        if k.startswith(("impulses.", "sim.")):
-            g.set(k, v)
+    g = shrink(hairgraph.load(ROOT / "graphs" / "wind_demo.hgraph"), only=("impulses.", "sim."))
     g.set("impulses.grid_kinds", kinds)
     g.set("find.mode", mode)
     r = Evaluator(g).evaluate(["transition.animation", "strands.model", "find.matches", "sim.db", "sketches.sketches"])

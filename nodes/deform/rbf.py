@@ -54,6 +54,13 @@ def reattach(points: np.ndarray, boundary: np.ndarray, own: np.ndarray, shot: np
     return np.where(keep, points, p2), np.where(keep[..., None], boundary, b2)
 
 
+def key_head_track(db: MotionDB, seq, frm, lead: int) -> np.ndarray:
+    """The shot's head over a key frame's unit (``common.unit_heads.shot_head_track`` of
+    the lead lock's unit): what its locks are re-attached to and the transition shows.
+    seq, frm: (K,) int64 chosen unit and frame per lock -> (F, 4, 4) float64"""
+    return shot_head_track(db.head_pose[seq[lead]], frm, lead)
+
+
 def eq1_angles(points: np.ndarray, cam) -> np.ndarray:
     """(..., P, 3) world centerlines -> (..., P-1) float64 segment angles in Eq. 1's
     measure: the projection resampled at equal image arc length."""
@@ -118,7 +125,7 @@ def _prepare_key(db: MotionDB, sketch, seq, frm, sketched, lead: int, r: float, 
     bnd = np.asarray(db.boundary[seq, :, lk], np.float64)  # (K, F, P, 2, 3)
     # every lock's frames onto the shot's head at the shot times they play at, so roots
     # stay on the scalp however the locks' matched frames differ
-    shot_head = attached_heads(shot_head_track(db.head_pose[seq[lead]], frm, lead), frm)  # (K, F, 4, 4)
+    shot_head = attached_heads(key_head_track(db, seq, frm, lead), frm)  # (K, F, 4, 4)
     pts, bnd = reattach(pts, bnd, np.asarray(db.head_pose[seq], np.float64), shot_head)
     clear = pose_clearance(db.clearance) if db.clearance is not None else np.zeros((K, P))
     prep = {"camera": cam, "pts": pts, "bnd": bnd, "shot_head": shot_head, "clear": clear}
@@ -268,7 +275,7 @@ class DeformRBF:
                 pieces[m] = {"points": points, "boundary": boundary, "offsets": offsets, "trouble": trouble}
                 ctx.store_piece(digests[m], pieces[m])
         for m, sk in enumerate(sketches.sketches):
-            head[m] = shot_head_track(db.head_pose[matches.sequence[m, keys[m][4]]], matches.frame[m], keys[m][4])
+            head[m] = key_head_track(db, matches.sequence[m], matches.frame[m], keys[m][4])
             if m not in pieces:  # a key frame no requested frame shows: not made
                 pts[m], bnd[m], offs[m] = np.nan, np.nan, np.nan
                 continue

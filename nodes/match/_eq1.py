@@ -137,20 +137,23 @@ def _stillest_near(
     exactly stillest first, a batch at a time, until one qualifies, so a database of
     many near-ties costs a batch or two, not all of them.
     """
+
+    def qualify(cands):  # -> exact errors and which are equally good
+        err, ok = exact(cands)
+        return err, (ok | (not under_th)) & (err <= best_e + tolerance)
+
     near = np.flatnonzero(screened <= int(np.ceil((best_e + tolerance) * per_sum)) + margin)
     order = near[np.lexsort((near, speed[near]))]
     for start in range(0, len(order), STILL_BATCH):
         batch = order[start : start + STILL_BATCH]
-        err, ok = exact(batch)
-        good = (ok | (not under_th)) & (err <= best_e + tolerance)
+        err, good = qualify(batch)
         if not good.any():
             continue
         slowest = speed[batch[good]].min()
         rest = order[start + STILL_BATCH :]
         tied = rest[: int(np.searchsorted(speed[rest], slowest, side="right"))]  # same speed, further on
         if len(tied):
-            e2, ok2 = exact(tied)
-            more = (ok2 | (not under_th)) & (e2 <= best_e + tolerance)
+            e2, more = qualify(tied)
             batch, err, good = np.r_[batch, tied], np.r_[err, e2], np.r_[good, more]
         cand, cerr = batch[good], err[good]
         w = np.lexsort((cand, cerr, speed[cand]))[0]

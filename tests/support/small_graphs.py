@@ -22,11 +22,14 @@ def set_args(path: str | Path) -> list[str]:
     return [a for k, v in overrides_of(path).items() for a in ("--set", f"{k}={json.dumps(v)}")]
 
 
-def shrink(graph, path: str | Path | None = None):
+def shrink(graph, path: str | Path | None = None, only: tuple[str, ...] = ()):
     """Apply the test overrides of ``path`` (default: the graph's own file) to ``graph``,
-    in place (through ``Graph.set``, so every value is checked); returns the graph."""
+    in place (through ``Graph.set``, so every value is checked); returns the graph.
+    ``only``: apply just those whose "node.param" starts with one of these prefixes
+    (a smaller database, say, with the shipped frames)."""
     for ref, value in overrides_of(path or graph.path).items():
-        graph.set(ref, value)
+        if not only or ref.startswith(only):
+            graph.set(ref, value)
     return graph
 
 

@@ -94,11 +94,11 @@ def test_strict_passes_when_every_lock_is_under_threshold(setup):
     assert (mr.sequence[0, 1], mr.frame[0, 1]) == truth[0]
 
 
-def _joint_errors(proj, sk, m, th):
-    """Every candidate's exact Eq. 1 error for key m's sketched locks jointly: (N,), (N,) bool."""
+def _errors(proj, m, locks, angles, th):
+    """Every candidate's exact Eq. 1 error for key m's ``locks`` ((J,) int, their sketch
+    ``angles`` (J, L)) jointly, and whether it is under th: (N,) float64, (N,) bool."""
     exact = exact_angles_from_uv(proj.uv[m])
-    s = sk.sketches[m]
-    err, ok = eq1(s.angles()[None], exact(np.arange(proj.uv.shape[1] * proj.uv.shape[2]), s.lock_index), th)
+    err, ok = eq1(angles[None], exact(np.arange(proj.uv.shape[1] * proj.uv.shape[2]), locks), th)
     return err.mean(axis=1), ok.all(axis=1)
 
 
@@ -112,7 +112,7 @@ def test_near_ties_go_to_the_stillest_frame_and_no_further(setup):
     loose th lets many frames qualify in this small random database."""
     _, sk, proj, truth = setup
     th = 3.0
-    e, ok = _joint_errors(proj, sk, 0, th)
+    e, ok = _errors(proj, 0, sk.sketches[0].lock_index, sk.sketches[0].angles(), th)
     order = np.flatnonzero(ok)[np.argsort(e[ok], kind="stable")]
     best, second, far = order[0], order[1], order[len(order) // 2]
     gap, far_gap = e[second] - e[best], e[far] - e[best]
@@ -149,12 +149,10 @@ def test_the_tie_break_finds_what_scoring_every_candidate_finds(setup, mode, th)
     tol = 0.05
     mr = MatchFind().compute(still, sk, th=th, mode=mode, tie_tolerance=tol, ctx=CTX)["matches"]
     for m, s in enumerate(sk.sketches):
-        exact = exact_angles_from_uv(proj.uv[m])
         groups = [s.lock_index] if mode == "joint" else [s.lock_index[j : j + 1] for j in range(len(s.lock_index))]
         for j, locks in enumerate(groups):
             angles = s.angles() if mode == "joint" else s.angles()[j : j + 1]
-            err, ok = eq1(angles[None], exact(np.arange(len(speed)), locks), th)
-            e, o = err.mean(axis=1), ok.all(axis=1)
+            e, o = _errors(proj, m, locks, angles, th)
             if not o.any():  # none under th: by error alone
                 o = np.ones_like(o)
             assert mr.under_threshold[m, int(locks[0])] == (th > 1)
