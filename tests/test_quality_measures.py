@@ -218,3 +218,26 @@ def test_key_frames_shown():
     a = _anim(np.zeros((9, 1, 2, 3)), drawing=np.array([0, 0, 2, 3, 3, 5, 5, 6, 6], np.int32))
     assert q.key_frames_shown(a, [3, 5, 8]) == {"shown": [True, True, False], "odd_keys": [3, 5], "odd_shown": True}
     assert q.key_frames_shown(a, [1])["odd_shown"] is False
+
+
+# -- motion_jolts ----------------------------------------------------------------------
+
+
+def test_motion_jolts_of_a_lock_that_stops_dead_at_a_key():
+    """One point slides 2 mm a frame along x and stops at frame 6; the head turns 90
+    degrees about z and drifts meanwhile, which the measure must take off."""
+    from scipy.spatial.transform import Rotation
+
+    T = 12
+    x = np.minimum(np.arange(T), 6) * 0.002
+    head = np.tile(np.eye(4), (T, 1, 1))
+    head[:, :3, :3] = Rotation.from_euler("z", np.linspace(0, 90, T)[:, None], degrees=True).as_matrix()
+    head[:, :3, 3] = np.arange(T)[:, None] * [0.01, 0.0, 0.0]
+    local = np.zeros((T, 1, 2, 3))
+    local[:, 0, 1, 0] = x  # point 1 slides; point 0 (the root) stays
+    world = np.einsum("tij,tkpj->tkpi", head[:, :3, :3], local) + head[:, None, None, :3, 3]
+    j = q.motion_jolts(_anim(world, head_pose=head.astype(np.float32)), key_frames=[0, 6, 11])
+    assert j["per_frame"].shape == (T,)
+    assert j["keys_max_frame"] == 6 and j["keys_max_mm"] == pytest.approx(2.0, abs=1e-3)
+    assert j["max_mm"] == pytest.approx(2.0, abs=1e-3) and j["max_frame"] == 6
+    assert j["median_mm"] < 1e-3  # steady sliding, standing: no change of velocity

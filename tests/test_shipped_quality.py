@@ -161,3 +161,26 @@ def test_a_key_sketch_of_hair_at_rest_leaves_the_undrawn_locks_at_rest(name, at_
 
     assert undrawn_from_rest(None).mean() < at_most_mm * 1e-3  # as shipped
     assert undrawn_from_rest(0.0).mean() > 0.02
+
+
+@pytest.mark.parametrize("name, at_most", [("head_turn", 0.4), ("second_character", 0.5), ("wind_demo", 1.0)])
+def test_the_hair_does_not_stop_dead_or_start_at_full_speed_at_a_key(name, at_most):
+    """The shipped key frames mostly match a unit's first or last frame, and a unit held
+    hard at its ends stopped the hair dead at the key or started it at full speed out of
+    it (head_turn's key 80: a tip at 20 mm a frame, then 2 mm; a jolt 76 times the shot's
+    median). The transition's eased holds (ease_frames) spread that over a few frames:
+    the worst jolt at a key is at most ``at_most`` of the hard holds' (wind_demo's worst
+    key comes from Eq. 4's blend, not from a hold: no worse), and every key frame is the
+    same pose, bit for bit."""
+    g = hairgraph.load(ROOT / "graphs" / f"{name}.hgraph")
+    assert g.get("transition.ease_frames") > 0
+    ev = Evaluator(g)
+    eased = ev.evaluate(["transition.animation", "sketches.sketches"])
+    assert eased.ok, eased.errors
+    keys = eased.outputs["sketches"]["sketches"].frames.tolist()
+    g.set("transition.ease_frames", 0.0)
+    hard = ev.evaluate(["transition.animation"])
+    assert hard.ok, hard.errors
+    a, b = eased.outputs["transition"]["animation"], hard.outputs["transition"]["animation"]
+    assert np.array_equal(a.points[keys], b.points[keys])
+    assert q.motion_jolts(a, keys)["keys_max_mm"] <= at_most * q.motion_jolts(b, keys)["keys_max_mm"]

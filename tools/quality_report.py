@@ -8,8 +8,9 @@ graph: hair inside the head (fraction of centerline points more than 1 mm inside
 frames with any, the deepest in mm), how far each key frame lands from its sketch
 (mean px over sketched locks and keys, raw and with the root offset removed, and the
 paper's Eq. 1 error; on ones and as shown on twos), how much of each drawn stroke the
-rendered key frame covers with hair (worst stroke and mean), and whether every odd key
-frame is shown after on_twos.
+rendered key frame covers with hair (worst stroke and mean), whether every odd key
+frame is shown after on_twos, and how hard the hair changes speed at the key frames
+(the largest jolt at a key, and the shot's median, mm per frame^2).
 
 Only the key frames (and frame 0, which the toon node reads the scalp from) are
 rendered, by calling the graph's render.thickness and render.toon node types on those
@@ -124,6 +125,7 @@ def measure_graph(path: str, *, cache: str | None, full_render: bool) -> dict:
     cov = [q.stroke_coverage(images[int(s.frame)], s, hair, other) for s in sketches.sketches]
     per_stroke = [f for c in cov for f in c["per_stroke"]]
     shown_keys = q.key_frames_shown(shown, keys)
+    jolts = {k: v for k, v in q.motion_jolts(ones, keys).items() if k != "per_frame"}
     return {
         "graph": path,
         "frames": ones.n_frames,
@@ -138,6 +140,7 @@ def measure_graph(path: str, *, cache: str | None, full_render: bool) -> dict:
             "per_key": [{"key_frame": int(s.frame), **c} for s, c in zip(sketches.sketches, cov)],
         },
         "keys_shown": shown_keys,
+        "jolts": jolts,
         "seconds": {"evaluate": round(t_eval, 1), "total": round(time.perf_counter() - t0, 1)},
     }
 
@@ -146,17 +149,17 @@ def table(results: list[dict]) -> str:
     head = (
         f"{'graph':<18} {'inside':>7} {'frames':>7} {'depth mm':>8} | {'fit px':>7} {'root px':>7} "
         f"{'Eq.1 rad':>8} | {'shown px':>8} {'shown rt':>8} {'shown Eq1':>9} | {'cov min':>7} {'cov mean':>8} | "
-        f"{'odd keys shown':<16}"
+        f"{'odd keys shown':<16} | {'key jolt':>8} {'median':>6}"
     )
     lines = [head, "-" * len(head)]
     for r in results:
-        i, f, s, c, k = r["inside"], r["fit"], r["fit_shown"], r["coverage"], r["keys_shown"]
+        i, f, s, c, k, j = r["inside"], r["fit"], r["fit_shown"], r["coverage"], r["keys_shown"], r["jolts"]
         odd = ("yes" if k["odd_shown"] else "NO") + (f" {k['odd_keys']}" if k["odd_keys"] else " (none)")
         lines.append(
             f"{Path(r['graph']).stem:<18} {i['inside_fraction']:>7.2%} {i['frames_fraction']:>7.1%} "
             f"{i['max_depth_mm']:>8.2f} | {f['mean_px']:>7.1f} {f['mean_px_root']:>7.1f} {f['mean_eq1']:>8.3f} | "
             f"{s['mean_px']:>8.1f} {s['mean_px_root']:>8.1f} {s['mean_eq1']:>9.3f} | "
-            f"{c['min']:>7.1%} {c['mean']:>8.1%} | {odd:<16}"
+            f"{c['min']:>7.1%} {c['mean']:>8.1%} | {odd:<16} | {j['keys_max_mm']:>8.1f} {j['median_mm']:>6.2f}"
         )
     lines.append("")
     lines.append(
@@ -166,7 +169,11 @@ def table(results: list[dict]) -> str:
         "fit: mean px to the sketch at key frames (root: stroke moved onto the projected root), on ones; "
         "shown: the on_twos animation;"
     )
-    lines.append("cov: fraction of each stroke (past its first fifth) over hair or outline in the rendered key frame.")
+    lines.append("cov: fraction of each stroke (past its first fifth) over hair or outline in the rendered key frame;")
+    lines.append(
+        "key jolt: the largest change of velocity at a key frame, mm/frame^2 (any centerline point, head space, on ones);"
+        " median: over all frames."
+    )
     for r in results:
         per_key = ", ".join(
             f"{c['key_frame']}: " + "/".join(f"{x:.0%}" for x in c["per_stroke"]) for c in r["coverage"]["per_key"]

@@ -4,7 +4,8 @@ paper Eq. 4.
 Each key frame's deformed unit is placed so that its matched frame falls on the key
 frame (per lock, since locks may match different frames); it plays forward from there
 and, toward the next key, that key's unit plays into its own key frame (a unit holds
-its first or last frame beyond its few frames). Between key frames k_i and k_(i+1) the
+its first or last frame beyond its few frames, its clock slowing into the hold and out
+of it over ``ease_frames``: ``_clock``). Between key frames k_i and k_(i+1) the
 two are blended with weight S(t), t = (frame - k_i) / (k_(i+1) - k_i), S from Eq. 4
 with the transition's c, in angle space so that every segment keeps its length. Before
 the first key the first unit holds its first frame; after the last key its unit plays
@@ -32,6 +33,9 @@ from ..common.colliders import keep_poses_outside, pose_clearance
 from ..common.key_spans import surrounding_keys
 from ..common.unit_heads import attached_heads
 from ._blend import blend_frames, blend_head, blend_poses, transition_s
+from ._clock import ease_width, played_out, unit_frames
+
+EASE_FRAMES = 4.0  # the default ease: see _clock
 
 
 def shot_weights(key_frames: np.ndarray, n_frames: int, cs: list[float]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -49,7 +53,7 @@ def shot_weights(key_frames: np.ndarray, n_frames: int, cs: list[float]) -> tupl
     return a, b, w
 
 
-def assemble(units: DeformedUnits, n_frames: int, cs: list[float], rate: float = 1.0, frames=None):
+def assemble(units: DeformedUnits, n_frames: int, cs: list[float], rate: float = 1.0, frames=None, ease: float = 0.0):
     """(points (T, K, L+1, 3), boundary (T, K, L+1, 2, 3), head (T, 4, 4)) float64, the
     shot's frames, or the shot frames ``frames`` ((N,) int; then N for T) only: each
     frame is made from the units alone, so a part of the shot is those frames bit for bit.
@@ -58,9 +62,12 @@ def assemble(units: DeformedUnits, n_frames: int, cs: list[float], rate: float =
     (the paper); below 1 stretches its few frames over more of the shot, the in-between
     poses blended in angle space, so a key's motion does not come as a burst between
     long, slow transitions. The matched frame still falls exactly on its key frame.
+    ``ease``: shot frames over which a unit's clock slows into its holds and speeds up
+    out of them (``_clock``; 0: held hard, as the paper's short units are).
     """
     kf = units.key_frames
     M, F, K = units.points.shape[:3]
+    width = ease_width(ease * rate, F)
     a, b, w = shot_weights(kf, n_frames, cs)
     t = np.arange(n_frames)
     if frames is not None:
@@ -83,18 +90,24 @@ def assemble(units: DeformedUnits, n_frames: int, cs: list[float], rate: float =
         boundary = np.einsum("mfkpij,mfkpsj->mfkpsi", R, np.asarray(boundary, np.float64)) + p[..., None, :]
 
     def sample(unit):  # the unit's (fractional) frame each lock shows at each shot frame
-        x = np.clip(units.key_offset[unit] + rate * (t - kf[unit])[:, None], 0, F - 1)  # (T, K)
+        x = unit_frames(units.key_offset[unit], t - kf[unit], rate, F, width)  # (T, K)
         i0 = np.floor(x).astype(np.int64)
         i1 = np.minimum(i0 + 1, F - 1)
         u = unit[:, None]
         p0, p1 = points[u, i0, lk[None]], points[u, i1, lk[None]]
         b0, b1 = boundary[u, i0, lk[None]], boundary[u, i1, lk[None]]
-        if rate == 1.0:  # whole frames: no blending, the exact simulated poses
+        if rate == 1.0 and width == 0.0:  # whole frames: no blending, the exact simulated poses
             return p0, b0
-        return blend_poses(p0, p1, b0, b1, x - i0)
+        pb, bb = blend_poses(p0, p1, b0, b1, x - i0)
+        if width == 0.0:
+            return pb, bb
+        # eased: a whole unit frame (each key frame's matched one, the holds) is that
+        # frame's pose bit for bit, not a blend with weight 0
+        whole = (x == i0)[..., None, None]
+        return np.where(whole, p0, pb), np.where(whole[..., None], b0, bb)
 
     def head_at(unit):  # the shot's head over the unit, at lock 0's (fractional) frame
-        x = np.clip(units.key_offset[unit, 0] + rate * (t - kf[unit]), 0, F - 1)
+        x = unit_frames(units.key_offset[unit, :1], t - kf[unit], rate, F, width)[:, 0]
         if not moving:
             return heads[unit, np.rint(x).astype(np.int64)]
         i0 = np.floor(x).astype(np.int64)
@@ -136,6 +149,7 @@ def settle(
     c: float,
     rate: float = 1.0,
     frames=None,
+    ease: float = 0.0,
 ):
     """After the last key's unit has played out (every lock past its unit's last frame),
     ease from it to the rest pose over ``settle_frames`` with S(t). -> (pts, bnd, head).
@@ -143,7 +157,9 @@ def settle(
     if settle_frames <= 0:
         return pts, bnd, head
     F = units.points.shape[1]
-    start = int(units.key_frames[-1] + np.ceil((F - 1 - units.key_offset[-1]).max() / rate))
+    start = int(
+        units.key_frames[-1] + np.ceil(played_out(units.key_offset[-1], rate, F, ease_width(ease * rate, F)).max())
+    )
     t = np.arange(n_frames) if frames is None else np.asarray(frames)
     tau = np.clip((t - start) / float(settle_frames), 0.0, 1.0)
     w = np.where(t > start, transition_s(tau, c), 0.0)
@@ -162,10 +178,11 @@ def settle(
 
 @node(
     "timeline.transition",
-    version=4,
+    version=5,
     category="Timeline",
     frame_aware=True,
-    migrations={1: lambda p: {**p, "settle_frames": 0}},
+    # a graph saved before the eased holds keeps its units held hard, as computed then
+    migrations={1: lambda p: {**p, "settle_frames": 0}, 4: lambda p: {**p, "ease_frames": 0.0}},
 )
 class Transition:
     """Blend each key frame's unit into the next with S(t) (paper Eq. 4), into an Animation.
@@ -187,9 +204,18 @@ class Transition:
     settle_frames = Param(
         24, min=0, max=100_000, doc="after the last key: frames to settle back to the style (0: hold)"
     )
+    ease_frames = Param(
+        EASE_FRAMES,
+        min=0.0,
+        max=1000.0,
+        unit="frames",
+        doc="shot frames over which a unit slows into holding its first or last frame, and out of it (0: held hard)",
+    )
     animation = Out(Animation, doc="T frames of K locks, with the camera per frame")
 
-    def compute(self, units, camera, model, *, c, c_per_transition, playback_rate, settle_frames, ctx):
+    def compute(
+        self, units, camera, model, *, c, c_per_transition, playback_rate, settle_frames, ctx, ease_frames=EASE_FRAMES
+    ):
         T = camera.n_frames
         kf = units.key_frames
         M = units.n_keys
@@ -216,8 +242,11 @@ class Transition:
 
         def poses(frames):
             """The shot frames ``frames``: blended, settled, kept outside the colliders."""
-            pts, bnd, head = assemble(units, T, cs, playback_rate, frames)
-            pts, bnd, head = settle(pts, bnd, head, units, model, T, settle_frames, c_settle, playback_rate, frames)
+            ease = float(ease_frames)
+            pts, bnd, head = assemble(units, T, cs, playback_rate, frames, ease)
+            pts, bnd, head = settle(
+                pts, bnd, head, units, model, T, settle_frames, c_settle, playback_rate, frames, ease
+            )
             if model.colliders is not None and model.clearance is not None:
                 pts, bnd = keep_poses_outside(
                     pts,

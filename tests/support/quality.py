@@ -10,7 +10,10 @@ matching or deformation code they judge:
   space, exact signed distance to the head mesh);
 - ``sketch_fit``: how close each key frame lands on its sketch (pixels, and paper Eq. 1);
 - ``stroke_coverage``: whether the rendered key frame actually shows hair along each
-  drawn stroke (nearest-palette classification of the toon image).
+  drawn stroke (nearest-palette classification of the toon image);
+- ``motion_jolts``: how hard the hair changes speed from frame to frame, at the key
+  frames above all, where a unit held at its end makes the hair stop dead or start at
+  full speed (second differences of the centerline points in head space).
 
 ``tools/quality_report.py`` runs them over the shipped graphs; ``tests/
 test_quality_measures.py`` checks them on synthetic data with known answers.
@@ -296,3 +299,30 @@ def key_frames_shown(animation, key_frames) -> dict:
     shown = [bool(drawing[k] == k) for k in keys]
     odd = [k for k in keys if k % 2]
     return {"shown": shown, "odd_keys": odd, "odd_shown": all(s for k, s in zip(keys, shown) if k % 2)}
+
+
+# -- jolts ---------------------------------------------------------------------------
+
+
+def motion_jolts(animation, key_frames) -> dict:
+    """The hair's change of velocity from frame to frame, in head space (the head's own
+    motion is not the hair's): per frame t the largest |p(t+1) - 2 p(t) + p(t-1)| over
+    every centerline point, in mm per frame^2.
+
+    returns: {"per_frame": (T,) float64 (0 at the first and last frame), "median_mm",
+    "max_mm", "max_frame", "keys_max_mm": the largest at a key frame (inside the shot),
+    "keys_max_frame"}
+    """
+    pts = head_space_points(animation)
+    acc = np.linalg.norm(np.diff(pts, 2, axis=0), axis=-1).max(axis=(1, 2)) * 1e3  # (T-2,)
+    per_frame = np.concatenate([[0.0], acc, [0.0]])
+    keys = [int(k) for k in key_frames if 0 < int(k) < len(per_frame) - 1]
+    key_t = max(keys, key=lambda k: per_frame[k]) if keys else -1
+    return {
+        "per_frame": per_frame,
+        "median_mm": float(np.median(acc)) if len(acc) else 0.0,
+        "max_mm": float(acc.max()) if len(acc) else 0.0,
+        "max_frame": int(acc.argmax()) + 1 if len(acc) else -1,
+        "keys_max_mm": float(per_frame[key_t]) if keys else 0.0,
+        "keys_max_frame": key_t,
+    }

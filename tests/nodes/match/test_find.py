@@ -163,16 +163,10 @@ def test_the_tie_break_finds_what_scoring_every_candidate_finds(setup, mode, th)
 
 
 def test_a_graph_saved_before_the_tie_break_keeps_eq1s_best(tmp_path):
-    import json
-
     import hairgraph
     from tests.conftest import ROOT
+    from tests.support.old_saves import saved_before
 
-    doc = json.loads((ROOT / "graphs" / "head_turn.hgraph").read_text(encoding="utf-8"))
-    find = doc["nodes"]["find"]
-    assert find["type_version"] == 4 and find["params"]["tie_tolerance"] > 0
-    find["type_version"] = 3
-    del find["params"]["tie_tolerance"]
-    old = tmp_path / "head_turn.hgraph"
-    old.write_text(json.dumps(doc), encoding="utf-8")
+    assert hairgraph.load(ROOT / "graphs" / "head_turn.hgraph").get("find.tie_tolerance") > 0
+    old = saved_before(tmp_path, "head_turn", "find", 3, ("tie_tolerance",))
     assert hairgraph.load(old).get("find.tie_tolerance") == 0.0

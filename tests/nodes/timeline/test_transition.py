@@ -57,10 +57,21 @@ def angle(p):
     return np.arctan2(d[..., 1], d[..., 0])
 
 
+HARD = {"ease_frames": 0.0}  # units held hard at their ends, as the paper's: the frames below are exact
+
+
 def test_transition_places_blends_and_settles():
     u = units()
     anim = Transition().compute(
-        u, track(40), Model(), c=1.0, c_per_transition=[], settle_frames=0, playback_rate=1.0, ctx=EvalContext("t")
+        u,
+        track(40),
+        Model(),
+        c=1.0,
+        c_per_transition=[],
+        settle_frames=0,
+        playback_rate=1.0,
+        ctx=EvalContext("t"),
+        **HARD,
     )["animation"]
     assert anim.points.shape == (40, 2, 3, 3) and anim.points.dtype == np.float32
     assert anim.boundary.shape == (40, 2, 3, 2, 3) and anim.head_pose.shape == (40, 4, 4)
@@ -108,7 +119,15 @@ def test_small_c_is_a_cut_and_per_transition_c():
 def test_after_the_last_key_the_hair_settles_back_to_its_style():
     u = units()
     anim = Transition().compute(
-        u, track(60), Model(), c=1.0, c_per_transition=[], settle_frames=10, playback_rate=1.0, ctx=EvalContext("t")
+        u,
+        track(60),
+        Model(),
+        c=1.0,
+        c_per_transition=[],
+        settle_frames=10,
+        playback_rate=1.0,
+        ctx=EvalContext("t"),
+        **HARD,
     )["animation"]
     a = angle(anim.points.astype(np.float64))
     # the last unit plays out (its last frame shows at frame 30 + 2 - 2 = 30 for lock b, 32 for lock a) ...
@@ -123,7 +142,7 @@ def test_after_the_last_key_the_hair_settles_back_to_its_style():
 
 def test_a_slower_playback_keeps_the_key_and_stretches_the_unit():
     u = units()
-    kw = {"c": 1.0, "c_per_transition": [], "settle_frames": 0, "ctx": EvalContext("t")}
+    kw = {"c": 1.0, "c_per_transition": [], "settle_frames": 0, "ctx": EvalContext("t"), **HARD}
     fast = angle(Transition().compute(u, track(40), Model(), playback_rate=1.0, **kw)["animation"].points.astype(float))
     slow = angle(Transition().compute(u, track(40), Model(), playback_rate=0.5, **kw)["animation"].points.astype(float))
     # at each key frame: the matched frame, whatever the rate
@@ -190,15 +209,15 @@ def test_key_frames_and_held_frames_are_the_units_poses_exactly():
     assert np.allclose(angle(settled[start + 10 :]), -np.pi / 2)  # the style: hanging straight down
 
 
-@pytest.mark.parametrize("rate", [1.0, 0.6])
-def test_any_part_of_the_shot_is_those_frames_of_the_whole_bit_for_bit(rate):
+@pytest.mark.parametrize("rate, ease", [(1.0, 0.0), (0.6, 0.0), (1.0, 4.0), (0.6, 3.0)])
+def test_any_part_of_the_shot_is_those_frames_of_the_whole_bit_for_bit(rate, ease):
     """The node makes the shot in parts (two halves, on two threads): every frame is
     made from the units alone, so parts give the whole shot's bits, colliders included."""
     from hairgraph_nodes.common.colliders import keep_poses_outside, pose_clearance
     from hairgraph_nodes.timeline.transition import assemble, settle
 
     u, model, T = units(), ModelWithBall(), 60
-    whole = settle(*assemble(u, T, [0.7], rate), u, model, T, 12, 0.7, rate)
+    whole = settle(*assemble(u, T, [0.7], rate, None, ease), u, model, T, 12, 0.7, rate, None, ease)
     pts, bnd = keep_poses_outside(
         whole[0],
         whole[1],
@@ -207,10 +226,50 @@ def test_any_part_of_the_shot_is_those_frames_of_the_whole_bit_for_bit(rate):
         pose_clearance(model.clearance),
     )
     for frames in (np.arange(7, 41), np.array([3, 31, 59])):
-        part = settle(*assemble(u, T, [0.7], rate, frames), u, model, T, 12, 0.7, rate, frames)
+        part = settle(*assemble(u, T, [0.7], rate, frames, ease), u, model, T, 12, 0.7, rate, frames, ease)
         assert np.array_equal(part[0], whole[0][frames]) and np.array_equal(part[2], whole[2][frames])
-    kw = {"c": 0.7, "c_per_transition": [], "settle_frames": 12, "playback_rate": rate, "ctx": EvalContext("t")}
+    kw = {"c": 0.7, "c_per_transition": [], "settle_frames": 12, "playback_rate": rate, "ease_frames": ease}
+    kw["ctx"] = EvalContext("t")
     anim = Transition().compute(u, track(T), model, **kw)["animation"]
     assert np.array_equal(anim.points, pts.astype(np.float32))
     assert np.array_equal(anim.boundary, bnd.astype(np.float32))
     assert np.array_equal(anim.head_pose, whole[2].astype(np.float32))
+
+
+def test_eased_holds_keep_the_keys_and_spread_the_start_over_the_ease():
+    """A unit's clock slows into its holds and out of them (ease_frames) instead of
+    stopping dead: each key frame is still its unit's matched pose bit for bit, the hair
+    still reaches the unit's last frame, and the jolt where a unit leaves a hold is
+    spread over the ease (lock a turns 0.05 rad a unit frame; before the first key it
+    plays alone, from its unit's first frame into the key's, frame 1)."""
+    from hairgraph_nodes.timeline.transition import assemble
+
+    u = units()
+    kw = {"c": 1.0, "c_per_transition": [], "settle_frames": 0, "playback_rate": 1.0, "ctx": EvalContext("t")}
+    hard = Transition().compute(u, track(48), Model(), **kw, **HARD)["animation"]
+    eased = Transition().compute(u, track(48), Model(), **kw, ease_frames=2.0)["animation"]
+    assert np.array_equal(eased.points[[10, 30]], hard.points[[10, 30]])
+    pts = assemble(u, 48, [1.0], 1.0, None, 2.0)[0]
+    for m, key in enumerate(u.key_frames):
+        for k in range(2):
+            assert np.array_equal(pts[key, k], u.points[m, u.key_offset[m, k], k])
+    a_hard, a_eased = (angle(x.points.astype(np.float64))[:, 0] for x in (hard, eased))
+    alone = slice(0, 11)  # up to the first key: no blend, lock a's unit alone
+    jolt_hard = np.abs(np.diff(a_hard[alone], 2)).max()
+    jolt_eased = np.abs(np.diff(a_eased[alone], 2)).max()
+    assert np.isclose(jolt_hard, 0.05, atol=1e-6)  # from standing to 0.05 rad a frame at once
+    assert jolt_eased <= 0.05 / 2.0 + 1e-6  # the clock's rate grows by at most rate / ease a frame
+    # after the last key (lock a matched on its unit's first frame): under way more
+    # gently, and at the unit's last frame all the same
+    assert a_eased[31] < a_hard[31] - 0.01
+    assert np.allclose(a_eased[36:], np.pi / 2 + 0.1, atol=1e-6)
+
+
+def test_a_graph_saved_before_the_eased_holds_keeps_them_hard(tmp_path):
+    import hairgraph
+    from tests.conftest import ROOT
+    from tests.support.old_saves import saved_before
+
+    assert hairgraph.load(ROOT / "graphs" / "wind_demo.hgraph").get("transition.ease_frames") > 0
+    old = saved_before(tmp_path, "wind_demo", "transition", 4, ("ease_frames",))
+    assert hairgraph.load(old).get("transition.ease_frames") == 0.0
