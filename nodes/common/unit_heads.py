@@ -8,6 +8,12 @@ shows the lead's unit frame j - offset_0 + offset_lead). Lock k's unit frame f p
 the shot time of lock 0's frame f - offset_k + offset_0, so it rides on the head of that
 frame (clipped to the unit's frames, as the transition clips its samples). With every
 lock at one offset (joint matching) each frame f rides on the head of frame f.
+
+The transition eases each lock's clock into and out of its unit's ends (its
+``ease_frames``; ``timeline._clock``), at each lock's own ends: where the offsets differ,
+a lock near its end then shows its frames a little apart in time from lock 0's clock,
+which the head follows. The transition samples each lock relative to the head its
+frames ride on here, so its root stays on the scalp all the same.
 """
 
 from __future__ import annotations
