@@ -10,11 +10,14 @@ projected angle, cut down to those that also give the right image length). Where
 exist the one that stays outside the head (by the point's clearance), is not hidden
 behind the head from the camera, and turns the segment least from the matched unit's
 is taken. Where the ray is out of reach the segment points at the ray's closest point,
-which keeps its image angle exactly but draws it shorter; a lock whose stroke is longer
-than it can look is therefore scaled down as a whole (the image spacing times alpha < 1,
-the largest the construction reaches: ``largest_reachable_scale``) so that its shape, the
-quantity Eq. 1 measures, is kept. The segment lengths are never changed. Pure numpy,
-vectorised over locks.
+which keeps its image angle exactly but draws it shorter. A lock whose stroke is longer
+than it can look is shortened in one of two ways (``shorten``), each the most the
+construction reaches (``largest_reachable_fraction``): "follow" lays the lock along the
+drawn line for as much of it as the lock reaches (the first fraction beta of the
+stroke's length), so the lock lies where it was drawn and its tip ends short of the
+stroke's; "scale" scales the stroke about the root (the image spacing times alpha < 1)
+so that its whole shape, the quantity Eq. 1 measures, is kept, at a place nothing was
+drawn. The segment lengths are never changed. Pure numpy, vectorised over locks.
 """
 
 from __future__ import annotations
@@ -31,7 +34,8 @@ from ..common.vectors import cross
 OCCLUSION_SAMPLES = 24
 OCCLUDED_DEPTH = 5e-4  # m: a sight line this far inside the head is blocked
 NEAR_POINT_GAP = 0.01  # m: the sight line's last centimetre is the lock's own neighbourhood
-GUESS_BRACKET = 1.0 / 64.0  # a too-long stroke's first fan of scales: its guess +- this fraction
+GUESS_BRACKET = 1.0 / 64.0  # a too-long stroke's first fan of fractions: its guess +- this fraction
+SHORTEN = ("follow", "scale")  # how a too-long stroke is shortened (see the module's docstring)
 
 
 def pixel_rays(uv: np.ndarray, cam: Camera) -> np.ndarray:
@@ -159,12 +163,14 @@ def build_along_rays(
     frame: HeadFrame,
     clear: np.ndarray,
     alpha: np.ndarray,
+    extent: np.ndarray | None = None,
 ):
-    """One construction pass at image scale ``alpha`` (about the projected root).
+    """One construction pass at image scale ``alpha`` (about the projected root), along
+    the first ``extent`` of the (scaled) target's length.
 
     points: (B, P, 3) float64 world, the matched pose (root first); target_uv: (B, P, 2)
     float64 pixels, the target polyline, its first point on the projected root;
-    clear: (B, P) float64; alpha: (B,) float64
+    clear: (B, P) float64; alpha: (B,) float64; extent: (B,) float64 in (0, 1], None: 1
     returns: new points (B, P, 3) float64, reached (B,) bool (every segment met its
     ray), outside (B,) bool, visible (B,) bool (for every placed point), covered (B,)
     float64 (px of the scaled stroke the segments advanced along)
@@ -185,7 +191,7 @@ def build_along_rays(
     own = np.maximum(np.linalg.norm(np.diff(own_uv, axis=1), axis=-1), 1e-9)  # (B, L)
     poly = target_uv[:, :1] + alpha[:, None, None] * (target_uv - target_uv[:, :1])
     lengths = polyline_lengths(poly)
-    total = lengths[0].sum(1)
+    total = lengths[0].sum(1) if extent is None else lengths[0].sum(1) * extent
     plan = plan_advances(own, length, 0.5 * (depth[:, 1:] + depth[:, :-1]), cam.focal_pixels(), total)
     plan_left = np.cumsum(plan[:, ::-1], axis=1)[:, ::-1]
     sigma = np.zeros(B)
@@ -258,40 +264,49 @@ def smooth_polyline(poly: np.ndarray, per_segment: int = 8) -> np.ndarray:
     return out
 
 
-def _fit_once(points, target_uv, cam, frame, clear, scale_bits):
+def _fit_once(points, target_uv, cam, frame, clear, scale_bits, shorten):
+    """The construction, shortened where the stroke is too long: (points, fraction,
+    outside, visible, smoothed target), the fraction (B,) float64 the scale or the extent
+    used (1 where the whole stroke is reached)."""
     target_uv = smooth_polyline(target_uv)
     B = points.shape[0]
-    alpha = np.ones(B)
-    best, reached, outside, visible, covered = build_along_rays(points, target_uv, cam, frame, clear, alpha)
+    fraction = np.ones(B)
+    best, reached, outside, visible, covered = build_along_rays(points, target_uv, cam, frame, clear, fraction)
     short = ~reached
-    if np.any(short):  # the stroke is longer than the lock can look: scale it about the root
+    if np.any(short):  # the stroke is longer than the lock can look: follow part of it, or scale it
         idx = np.flatnonzero(short)
         total = polyline_lengths(target_uv[idx])[0].sum(1)
         guess = np.clip(covered[idx] / np.maximum(total, 1e-12), 2e-3, 1.0 - 1e-6)
-        keep, alpha[idx] = largest_reachable_scale(
-            points[idx], target_uv[idx], cam, frame.subset(idx), clear[idx], guess, 0.5**scale_bits
+        keep, fraction[idx] = largest_reachable_fraction(
+            points[idx], target_uv[idx], cam, frame.subset(idx), clear[idx], guess, 0.5**scale_bits, shorten=shorten
         )
         best[idx], outside[idx], visible[idx] = keep[0], keep[2], keep[3]
-    return best, alpha, outside, visible
+    return best, fraction, outside, visible, target_uv
 
 
-def largest_reachable_scale(points, target_uv, cam, frame, clear, guess, width, *, per_round=16, rounds=6):
-    """The largest image scale at which each lock's construction reaches its whole stroke.
+def largest_reachable_fraction(
+    points, target_uv, cam, frame, clear, guess, width, *, shorten="scale", per_round=16, rounds=6
+):
+    """The largest fraction of each lock's stroke its construction reaches whole: of the
+    stroke's length from the root (``shorten`` "follow") or of its image scale about the
+    root ("scale").
 
     points: (B, P, 3), target_uv: (B, P, 2), clear: (B, P) float64 as ``build_along_rays``;
-    guess: (B,) float64, where the scale likely lies (the length the lock covered at
-    full scale over the stroke's); width: the bracket's width to stop at
-    returns: the construction at that scale (``build_along_rays``'s first four results)
-    and the scale (B,) float64, at least 1e-3
+    guess: (B,) float64, where the fraction likely lies (the length the lock covered of
+    the whole stroke over the stroke's); width: the bracket's width to stop at
+    returns: the construction at that fraction (``build_along_rays``'s first four
+    results) and the fraction (B,) float64, at least 1e-3
 
-    A bisection of the scale builds the lock a dozen times, one after the other, and a
-    build costs numpy's call overhead more than its arithmetic; here every round builds
-    many scales of every lock in one call: the first round 1e-3 (kept if nothing else
+    A bisection of the fraction builds the lock a dozen times, one after the other, and
+    a build costs numpy's call overhead more than its arithmetic; here every round builds
+    many fractions of every lock in one call: the first round 1e-3 (kept if nothing else
     is reached), a tight fan about the guess and an even spread over (0, 1); each later
-    round an even spread inside the bracket (the largest scale reached, the smallest
+    round an even spread inside the bracket (the largest fraction reached, the smallest
     failed) it left, until the bracket is ``width`` wide: two or three calls where the
     bisection made a dozen.
     """
+    if shorten not in SHORTEN:
+        raise ValueError(f"shorten: {shorten!r} is not one of {SHORTEN}")
     B = len(points)
     lo, hi = np.full(B, 1e-3), np.ones(B)
     keep = None
@@ -305,7 +320,11 @@ def largest_reachable_scale(points, target_uv, cam, frame, clear, guess, width, 
         # scale is the same bits whatever other locks it is fitted with.
         A, K = len(active), scales.shape[1]
         lock = np.repeat(active, K)
-        res = build_along_rays(points[lock], target_uv[lock], cam, frame.subset(lock), clear[lock], scales.ravel())
+        built = (points[lock], target_uv[lock], cam, frame.subset(lock), clear[lock])
+        if shorten == "scale":
+            res = build_along_rays(*built, scales.ravel())
+        else:
+            res = build_along_rays(*built, np.ones(len(lock)), scales.ravel())
         ok = res[1].reshape(A, K)
         if keep is None:  # the first round's first scale is 1e-3: the fallback, as reached or not
             keep = [np.asarray(r).reshape((A, K) + np.shape(r)[1:])[:, 0].copy() for r in res[:4]]
@@ -338,6 +357,7 @@ def fit_to_stroke(
     clear: np.ndarray,
     *,
     scale_bits: int = 12,
+    shorten: str = "scale",
 ):
     """The key pose of B locks whose projections follow their target polylines.
 
@@ -345,18 +365,29 @@ def fit_to_stroke(
     target_uv: (B, P, 2) float64 pixels, the target polyline at equal arc length (Eq. 1's
         measure), starting at the projected root, root first
     clear: (B, P) float64, metres each point stays outside the colliders
-    returns: points (B, P, 3) float64 (segment lengths as given), alpha (B,) float64 (the
-        image scale used: 1 where the stroke is reachable), outside (B,) bool, visible
-        (B,) bool (False: no direction kept that lock outside the head / in sight);
-        a too-long stroke's scale is found to within 2^-scale_bits
+    shorten: "follow" or "scale", how a stroke longer than the lock can look is
+        shortened (the module's docstring)
+    returns: points (B, P, 3) float64 (segment lengths as given), fraction (B,) float64
+        (of the stroke's length followed, or the image scale used: 1 where the stroke is
+        reachable), outside (B,) bool, visible (B,) bool (False: no direction kept that
+        lock outside the head / in sight); a too-long stroke's fraction is found to
+        within 2^-scale_bits
 
     The construction puts the lock's points on the stroke's curve; ``polish`` then fits
-    Eq. 1's measure itself, where the lock's chords and the stroke's differ.
+    Eq. 1's measure itself, where the lock's chords and the stroke's differ: against the
+    part of the stroke followed, resampled at equal arc length, or the scaled stroke.
     """
     target_uv = np.asarray(target_uv, np.float64)
-    best, alpha, outside, visible = _fit_once(points, target_uv, cam, frame, clear, scale_bits)
-    scaled = target_uv[:, :1] + alpha[:, None, None] * (target_uv - target_uv[:, :1])
-    return polish(best, scaled, cam, frame, clear), alpha, outside, visible
+    best, fraction, outside, visible, curve = _fit_once(points, target_uv, cam, frame, clear, scale_bits, shorten)
+    scale = fraction if shorten == "scale" else np.ones_like(fraction)
+    goal = target_uv[:, :1] + scale[:, None, None] * (target_uv - target_uv[:, :1])
+    if shorten == "follow":
+        cut = np.flatnonzero(fraction < 1.0)
+        if len(cut):  # the followed part of the stroke's curve, at equal arc length
+            lengths = polyline_lengths(curve[cut])
+            s = np.linspace(0.0, 1.0, target_uv.shape[1])[None, :] * (fraction[cut] * lengths[0].sum(1))[:, None]
+            goal[cut] = points_at_arc_length(curve[cut], s, lengths)
+    return polish(best, goal, cam, frame, clear), fraction, outside, visible
 
 
 COLLISION_PX_PER_MM = 20.0  # weight of a clearance violation against a pixel of misfit

@@ -11,7 +11,11 @@ spread along the lock by Gaussian RBFs of width ``r`` (Eq. 3); the corrected ang
 with the stroke's own image spacing, started at the lock's projected root, are then
 realised exactly in 3D by ``_fit.fit_to_stroke``: segment by segment along the camera
 rays, every segment's length kept, the lock outside the head and in sight of the
-camera (a warning names the key frame and lock where no direction allows that). The
+camera (a warning names the key frame and lock where no direction allows that); a
+stroke longer than the lock can look from the camera is followed along the drawn line
+as far as the lock reaches (``long_strokes`` "follow": the lock lies where it was drawn,
+its tip short of the stroke's end) or scaled down about the root ("scale": its whole
+shape, Eq. 1's measure, at a place nothing was drawn), with a warning. The
 turn each segment took at the key frame is applied to the same segment over the
 unit's other frames, so the unit's motion plays around the sketched pose. Finally no
 centerline point is left inside the colliders (``keep_outside``). Unsketched locks
@@ -31,7 +35,7 @@ from ..common.colliders import keep_poses_outside, pose_clearance
 from ..common.digest import digest
 from ..common.key_spans import keys_shown
 from ..common.unit_heads import attached_heads, shot_head_track
-from ._fit import HeadFrame, apply_segment_rotations, fit_to_stroke, segment_rotations
+from ._fit import SHORTEN, HeadFrame, apply_segment_rotations, fit_to_stroke, segment_rotations
 from ._rbf import rbf_correction
 
 
@@ -68,19 +72,22 @@ def eq1_angles(points: np.ndarray, cam) -> np.ndarray:
     return segment_angles(resample_equal_arc(uv))
 
 
-def deform_key(db: MotionDB, sketch, seq, frm, sketched, r: float, smoothing: float, lead: int):
+def deform_key(
+    db: MotionDB, sketch, seq, frm, sketched, r: float, smoothing: float, lead: int, long_strokes: str = "follow"
+):
     """One key frame's deformed unit.
 
     seq, frm: (K,) int64 chosen unit and frame per lock; sketched: (K,) bool; lead: the
-    lock whose unit's head pose is the shot's
+    lock whose unit's head pose is the shot's; long_strokes: how a stroke longer than its
+    lock can look is shortened (``_fit.SHORTEN``)
     returns: points (F, K, L+1, 3) float64, boundary (F, K, L+1, 2, 3) float64, angle
         offsets (K, L) float64, and the locks whose stroke could not be followed as
         drawn (a list of (lock index, why) for the warnings)
     """
-    return deform_keys(db, [(sketch, seq, frm, sketched, lead)], r, smoothing)[0]
+    return deform_keys(db, [(sketch, seq, frm, sketched, lead)], r, smoothing, long_strokes)[0]
 
 
-def deform_keys(db: MotionDB, keys: list, r: float, smoothing: float) -> list:
+def deform_keys(db: MotionDB, keys: list, r: float, smoothing: float, long_strokes: str = "follow") -> list:
     """Several key frames' deformed units (``deform_key`` of each), their strokes fitted
     together wherever key frames share a camera.
 
@@ -103,14 +110,14 @@ def deform_keys(db: MotionDB, keys: list, r: float, smoothing: float) -> list:
         joined = [np.concatenate([part[i] for part in parts]) for i in range(4)]  # points, target, pose, clear
         frame = HeadFrame(joined[2], db.colliders)
         new_key, alpha, outside, visible = fit_to_stroke(
-            joined[0], joined[1], preps[members[0]]["camera"], frame, joined[3]
+            joined[0], joined[1], preps[members[0]]["camera"], frame, joined[3], shorten=long_strokes
         )
         start = 0
         for m, part in zip(members, parts):
             stop = start + len(part[0])
             fitted[m] = (new_key[start:stop], alpha[start:stop], outside[start:stop], visible[start:stop])
             start = stop
-    return [_finish_key(db, prep, fitted.get(m)) for m, prep in enumerate(preps)]
+    return [_finish_key(db, prep, fitted.get(m), long_strokes) for m, prep in enumerate(preps)]
 
 
 def _prepare_key(db: MotionDB, sketch, seq, frm, sketched, lead: int, r: float, smoothing: float) -> dict:
@@ -150,7 +157,7 @@ def _prepare_key(db: MotionDB, sketch, seq, frm, sketched, lead: int, r: float, 
     return prep
 
 
-def _finish_key(db: MotionDB, prep: dict, fitted) -> tuple:
+def _finish_key(db: MotionDB, prep: dict, fitted, long_strokes: str) -> tuple:
     """``deform_key``'s result from a prepared key frame and its locks' fit
     (``fit_to_stroke``'s four results, or None when no lock is sketched)."""
     pts, bnd, ks = prep["pts"], prep["bnd"], prep["ks"]
@@ -171,12 +178,13 @@ def _finish_key(db: MotionDB, prep: dict, fitted) -> tuple:
                 )
             short = (1.0 - alpha[b]) * spacing[b].sum()  # px the tip falls short of the stroke's end
             if short >= 1.0:
+                how = (
+                    f"the lock follows the first {alpha[b] * 100:.0f}% of it"
+                    if long_strokes == "follow"
+                    else f"its shape is followed at {alpha[b] * 100:.0f}% of its length"
+                )
                 trouble.append(
-                    (
-                        int(ks[b]),
-                        f"the stroke is {short:.0f} px longer than the lock can look from this camera: its shape "
-                        f"is followed at {alpha[b] * 100:.0f}% of its length",
-                    )
+                    (int(ks[b]), f"the stroke is {short:.0f} px longer than the lock can look from this camera: {how}")
                 )
     if db.colliders is not None:
         pts, bnd = keep_poses_outside(pts, bnd, prep["shot_head"], db.colliders, prep["clear"][:, None])
@@ -219,7 +227,14 @@ def key_digest(shared: str, db: MotionDB, sketch, seq, frm, sketched, lead: int)
     )
 
 
-@node("deform.rbf", version=5, category="Deform", frame_aware=True)
+@node(
+    "deform.rbf",
+    version=6,
+    category="Deform",
+    frame_aware=True,
+    # a graph saved before strokes too long were followed keeps them scaled, as computed then
+    migrations={5: lambda p: {**p, "long_strokes": "scale"}},
+)
 class DeformRBF:
     """Paper Eq. 3: bend each key frame's matched unit onto its sketch, lengths kept, hair
     outside the head.
@@ -238,9 +253,15 @@ class DeformRBF:
     matches = In(MatchResult, doc="match.find's choices")
     r = Param(0.15, min=1e-3, max=10.0, scale="log", doc="RBF width, as a fraction of the lock's length")
     smoothing = Param(1e-6, min=0.0, max=10.0, doc="RBF regularisation: 0 interpolates the sketch exactly")
+    long_strokes = Param(
+        "follow",
+        choices=SHORTEN,
+        doc="a stroke longer than the lock can look: follow the drawn line as far as the lock reaches, "
+        "or scale the stroke's shape down about the root",
+    )
     units = Out(DeformedUnits, doc="one deformed unit per key frame")
 
-    def compute(self, db, sketches, matches, *, r, smoothing, ctx):
+    def compute(self, db, sketches, matches, *, r, smoothing, ctx, long_strokes="follow"):
         if not np.array_equal(matches.key_frames, sketches.frames):
             raise NodeInputError("matches: made from other sketches (key frames differ)")
         if tuple(matches.lock_ids) != tuple(db.lock_ids):
@@ -255,7 +276,9 @@ class DeformRBF:
         offs = np.empty((M, K, P - 1))
         # Each key frame is a piece of its own, kept by the digest of what it is made of:
         # an edit of one sketch fits that key frame again, and the others are reused.
-        shared = digest(db.colliders, db.clearance, float(r), float(smoothing), prefix=b"deform-shared|")
+        shared = digest(
+            db.colliders, db.clearance, float(r), float(smoothing), str(long_strokes), prefix=b"deform-shared|"
+        )
         # a request for some shot frames needs only the key frames they are made from
         wanted = np.ones(M, bool) if ctx.frames is None else keys_shown(sketches.frames, ctx.frames)
         keys, digests, pieces = [], [], {}
@@ -270,7 +293,7 @@ class DeformRBF:
         if todo:
             ctx.progress(len(pieces) / M, f"fitting {len(todo)} key frame{'s' * (len(todo) > 1)}")
             for m, (points, boundary, offsets, trouble) in zip(
-                todo, deform_keys(db, [keys[m] for m in todo], r, smoothing)
+                todo, deform_keys(db, [keys[m] for m in todo], r, smoothing, long_strokes)
             ):
                 pieces[m] = {"points": points, "boundary": boundary, "offsets": offsets, "trouble": trouble}
                 ctx.store_piece(digests[m], pieces[m])

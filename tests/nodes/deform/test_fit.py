@@ -5,6 +5,7 @@ lock as well as scipy's least_squares fits that lock alone, never worse than its
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from scipy.optimize._numdiff import approx_derivative
 
 from hairgraph.types import Colliders
@@ -95,8 +96,11 @@ def test_the_batched_solver_fits_each_lock_as_well_as_scipy_fits_it_alone():
         assert cost[b] <= max(1.05 * (2.0 * sol.cost), INVISIBLE_MISFIT), (b, cost[b], 2.0 * sol.cost)
 
 
-def test_the_largest_reachable_scale_is_the_bisections():
-    from hairgraph_nodes.deform._fit import build_along_rays, largest_reachable_scale
+@pytest.mark.parametrize("shorten", ["scale", "follow"])
+def test_the_largest_reachable_fraction_is_the_bisections(shorten):
+    """Of the image scale about the root ("scale") or of the stroke's length from the
+    root ("follow"): the rounds of fans find what a plain bisection finds."""
+    from hairgraph_nodes.deform._fit import build_along_rays, largest_reachable_fraction
 
     base = _problem(B=4, seed=7)
     points = base.pose(np.zeros((base.B, base.n)))
@@ -105,15 +109,22 @@ def test_the_largest_reachable_scale_is_the_bisections():
     free = HeadFrame(np.tile(np.eye(4), (base.B, 1, 1)), None)
     clear = np.zeros(points.shape[:2])
     width = 0.5**12
-    assert not build_along_rays(points, target, CAM, free, clear, np.ones(base.B))[1].any()
+    ones = np.ones(base.B)
+
+    def build(fraction):
+        if shorten == "scale":
+            return build_along_rays(points, target, CAM, free, clear, fraction)
+        return build_along_rays(points, target, CAM, free, clear, ones, fraction)
+
+    assert not build(ones)[1].any()
     lo, hi = np.full(base.B, 1e-3), np.ones(base.B)
     for _ in range(12):  # the plain bisection it replaces
         mid = 0.5 * (lo + hi)
-        ok = build_along_rays(points, target, CAM, free, clear, mid)[1]
+        ok = build(mid)[1]
         lo, hi = np.where(ok, mid, lo), np.where(ok, hi, mid)
     for guess in (lo * 1.001, np.full(base.B, 0.9)):  # a good guess and a poor one
-        keep, scale = largest_reachable_scale(points, target, CAM, free, clear, guess, width)
-        assert np.all(np.abs(scale - lo) <= 2 * width), (scale, lo)
-        again = build_along_rays(points, target, CAM, free, clear, scale)
-        assert again[1].all()  # the scale it gives is reached, and the construction is that scale's
+        keep, fraction = largest_reachable_fraction(points, target, CAM, free, clear, guess, width, shorten=shorten)
+        assert np.all(np.abs(fraction - lo) <= 2 * width), (fraction, lo)
+        again = build(fraction)
+        assert again[1].all()  # the fraction it gives is reached, and the construction is that fraction's
         assert np.array_equal(again[0], keep[0])

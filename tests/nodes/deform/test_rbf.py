@@ -142,14 +142,47 @@ def test_locks_drawn_across_the_face_stay_outside_and_in_front():
     assert px[0] < 1.0  # the lock swept across the face reaches its stroke
 
 
-def test_a_stroke_longer_than_the_lock_is_followed_in_shape_with_a_warning():
+def _distance_to_polyline(points: np.ndarray, line: np.ndarray) -> np.ndarray:
+    """(N, 2) points, (Q, 2) polyline -> (N,) float64 px to the nearest point of the line."""
+    a, ab = line[:-1], np.diff(line, axis=0)
+    t = np.clip(((points[:, None] - a[None]) * ab[None]).sum(-1) / (ab * ab).sum(-1)[None], 0.0, 1.0)
+    return np.linalg.norm(points[:, None] - (a[None] + t[..., None] * ab[None]), axis=-1).min(1)
+
+
+@pytest.mark.parametrize("long_strokes", ["follow", "scale"])
+def test_a_stroke_longer_than_the_lock_is_followed_or_scaled_with_a_warning(long_strokes):
+    """Three times as long as the lock can look: "follow" lays the lock along the drawn
+    line as far as it reaches (its tip short of the stroke's end, which the warning
+    gives as a share of the stroke); "scale" keeps the stroke's whole shape (Eq. 1's
+    measure) at the length the lock has."""
     db = synthetic_db(S, F, K, L, seed=3)
     sk = stroke_from(db, CAM, [1], [0.3])
     sk = dataclasses.replace(sk, points=sk.points[:, :1] + 3.0 * (sk.points - sk.points[:, :1]))  # three times as long
-    units, ctx = run(db, sk, match(sketched=(1,)))
-    assert any("key frame 20, lock 'lock_01'" in w and "longer than the lock" in w for w in ctx.warnings)
-    _, e1 = fit_at_key(units, sk)
-    assert e1.max() < 0.01  # Eq. 1's shape, at the length the lock has
+    ctx = EvalContext("deform")
+    units = DeformRBF().compute(
+        db,
+        Sketches((sk,), db.lock_ids, L),
+        match(sketched=(1,)),
+        r=0.15,
+        smoothing=1e-6,
+        long_strokes=long_strokes,
+        ctx=ctx,
+    )["units"]
+    warned = [w for w in ctx.warnings if "key frame 20, lock 'lock_01'" in w and "longer than the lock" in w]
+    assert len(warned) == 1
+    px, e1 = fit_at_key(units, sk)
+    if long_strokes == "scale":
+        assert e1.max() < 0.01  # Eq. 1's shape, at the length the lock has
+        return
+    uv, _ = sk.camera.project(units.points[0, 1, 1])
+    on_line = _distance_to_polyline(resample_equal_arc(uv[None])[0], sk.points[0])
+    assert on_line.max() < 1.0  # every point of the lock on the drawn line
+    drawn = np.linalg.norm(np.diff(sk.points[0], axis=0), axis=-1).sum()
+    share = float(warned[0].rsplit("first ", 1)[1].split("%")[0]) / 100.0
+    assert 0.2 < share < 0.5  # a third of the stroke, about
+    lock_len = np.linalg.norm(np.diff(uv, axis=0), axis=-1).sum()
+    assert abs(lock_len / drawn - share) < 0.02  # the part of the stroke the warning names
+    assert px.max() > 5.0 and e1.max() > 0.01  # not the whole stroke's shape: a part of the line
 
 
 def test_per_lock_units_are_reattached_to_the_shots_head():
@@ -192,3 +225,13 @@ def test_key_frames_fitted_together_are_the_same_bits_as_each_alone():
             assert np.array_equal(a, b)
         assert alone[3] == joint[3]
     assert any("longer than the lock" in why for _, why in together[1][3])  # the scale search ran
+
+
+def test_a_graph_saved_before_long_strokes_were_followed_keeps_them_scaled(tmp_path):
+    import hairgraph
+    from tests.conftest import ROOT
+    from tests.support.old_saves import saved_before
+
+    assert hairgraph.load(ROOT / "graphs" / "head_turn.hgraph").get("deform.long_strokes") == "follow"
+    old = saved_before(tmp_path, "head_turn", "deform", 5, ("long_strokes",))
+    assert hairgraph.load(old).get("deform.long_strokes") == "scale"
