@@ -80,7 +80,9 @@ class ProgressPrinter:
             self.stream.write(("\r" if self.tty else "") + f"[{nid}] {end}".ljust(110 if self.tty else 0) + "\n")
             self._last.pop(nid, None)
         elif event == "node_warning":
-            self.stream.write(f"hairgraph: warning: node {nid!r}: {info['message']}\n")
+            # a warning kept with a cached result: said again, as the result still holds it
+            kept = " (kept with its cached result)" if info.get("cached") else ""
+            self.stream.write(f"hairgraph: warning: node {nid!r}{kept}: {info['message']}\n")
 
 
 def cmd_run(args) -> int:

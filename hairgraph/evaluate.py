@@ -19,6 +19,13 @@ context upstream. Frame-aware nodes keep their work per frame (``EvalContext.
 lookup_piece``), so the whole shot after a range (or a range after the whole shot)
 reuses every frame already made; their whole outputs are kept in memory only, as the
 pieces are what the disk holds.
+
+A node's warnings describe its result, so they are kept with it: under a key of their
+own beside the output's (memory and disk), given back with a cached result (its stats'
+``warnings``, and ``node_warning`` events marked ``cached``), and, for a node the walk
+did not need because everything after it came from a cache, given back too
+(``EvalResult.kept_warnings``): a re-run of an unchanged graph still says that a stroke
+could not be followed.
 """
 
 from __future__ import annotations
@@ -133,6 +140,9 @@ class EvalResult:
     errors: dict[str, str]
     outputs: dict[str, dict[str, Any]]  # node id -> all of its outputs, for nodes visited
     frames: tuple[int, ...] | None = None  # the shot frames asked for; None: the whole shot
+    # node id -> the warnings its last compute gave, for nodes upstream of a cached
+    # result that this evaluation did not visit (their results are in what it reused)
+    kept_warnings: dict[str, list[str]] = field(default_factory=dict)
 
     @property
     def ok(self) -> bool:
@@ -202,6 +212,11 @@ class Evaluator:
         self._listeners: list[Callable[[str, dict], None]] = []
         self._unsubscribe = graph.subscribe(self._on_graph_change)
         self.compute_counts: dict[str, int] = {}
+        # warnings kept by the key of the output they came with, () where there are none
+        # (see _keep_warnings); the last walk's warnings of nodes it did not visit
+        self._warnings: dict[str, tuple[str, ...]] = {}
+        self._n_warned = 0  # how many of those are not ()
+        self._unvisited_warnings: tuple = (None, {})
         # (node, input) -> value for inputs fed from outside (a subgraph preset's
         # exposed inputs); only used by evaluators that have no shared cache.
         self.feeds: dict[tuple[str, str], Any] = {}
@@ -403,6 +418,7 @@ class Evaluator:
             plan[nid] = key
             order.append(nid)
 
+        kept = self._warnings_upstream_of_hits(order, plan)
         self._preload(plan)
         ups = (
             {nid: [e.src for e in g.input_edges(nid) if e.src in plan] for nid in plan} if self.node_threads > 1 else {}
@@ -419,7 +435,9 @@ class Evaluator:
             if nid in outputs:
                 for p in [port] if port else list(g.nodes[nid].type.outputs):
                     values[(nid, p)] = outputs[nid][p]
-        return EvalResult(values=values, stats=stats, errors=errors, outputs=outputs, frames=self._frames)
+        return EvalResult(
+            values=values, stats=stats, errors=errors, outputs=outputs, frames=self._frames, kept_warnings=kept
+        )
 
     # running the plan ------------------------------------------------------------------
     def _preload(self, plan: dict[str, str]) -> None:
@@ -630,7 +648,11 @@ class Evaluator:
             return self._lookup_side_effect(nid, key)
         value = self.memory.get(key)
         if value is not None:  # the hot path of an unchanged re-evaluation: keep it bare
-            return value, NodeStats(nid, n.type.type_id, 0.0, NodeStatus.MEMORY)
+            st = NodeStats(nid, n.type.type_id, 0.0, NodeStatus.MEMORY)
+            kept = self._warnings.get(key)
+            if kept:
+                self._give_back_warnings(nid, st, kept)
+            return value, st
         t0 = time.perf_counter()
         source = "memory"
         if value is None and self.disk is not None and not n.type.frame_aware:
@@ -642,6 +664,7 @@ class Evaluator:
         if value is None:
             return None
         st = NodeStats(nid, n.type_id, seconds=time.perf_counter() - t0, status=NodeStatus(source))
+        self._give_back_warnings(nid, st, self._kept_warnings(key))
         self._emit("node_cached", node=nid, stats=st)
         return value, st
 
@@ -665,6 +688,7 @@ class Evaluator:
                 return None
         n = self.graph.nodes[nid]
         st = NodeStats(nid, n.type_id, seconds=time.perf_counter() - t0, status=NodeStatus(source))
+        self._give_back_warnings(nid, st, self._kept_warnings(key))
         self._emit("node_cached", node=nid, stats=st)
         return record["outputs"], st
 
@@ -713,6 +737,7 @@ class Evaluator:
         st.seconds = time.perf_counter() - t0
         st.warnings = ctx.warnings
         st.pieces = dict(ctx.pieces)
+        self._keep_warnings(key, st.warnings)
         _freeze(result)
         if nt.side_effect:
             files = []
@@ -734,6 +759,70 @@ class Evaluator:
 
     def _disk_put(self, key: str, value) -> None:
         (self.disk.put_later if self.write_behind else self.disk.put)(key, value)
+
+    # warnings kept with results ------------------------------------------------------
+    MAX_KEPT_WARNINGS = 4096  # outputs whose warnings are kept in memory (a few strings each)
+
+    @staticmethod
+    def _warnings_key(key: str) -> str:
+        return hashlib.sha256(f"{key}|warnings".encode()).hexdigest()
+
+    def _keep_warnings(self, key: str, warnings: list[str]) -> None:
+        """Keep a compute's warnings with its output (key ``key``), in memory and on the
+        disk (on the disk even where the output itself is not: a frame-aware node's
+        pieces are, and a later run that does not need the node still reports them)."""
+        self._remember_warnings(key, tuple(warnings))
+        if warnings and self.disk is not None:
+            self._disk_put(self._warnings_key(key), list(warnings))
+
+    def _remember_warnings(self, key: str, warnings: tuple[str, ...]) -> None:
+        self._n_warned -= bool(self._warnings.pop(key, ()))
+        self._warnings[key] = warnings
+        self._n_warned += bool(warnings)
+        while len(self._warnings) > self.MAX_KEPT_WARNINGS:
+            self._n_warned -= bool(self._warnings.pop(next(iter(self._warnings))))
+
+    def _kept_warnings(self, key: str) -> tuple[str, ...]:
+        """The warnings kept with the output ``key`` (memory, then disk), () if none."""
+        kept = self._warnings.get(key)
+        if kept is None:
+            kept = ()
+            if self.disk is not None:
+                value = self.disk.get(self._warnings_key(key))
+                if isinstance(value, list) and all(isinstance(w, str) for w in value):
+                    kept = tuple(value)
+            self._remember_warnings(key, kept)  # () too: the disk is asked once per key
+        return kept
+
+    def _give_back_warnings(self, nid: str, st: NodeStats, warnings: tuple[str, ...]) -> None:
+        st.warnings = list(warnings)
+        for message in warnings:
+            self._emit("node_warning", node=nid, message=message, cached=True)
+
+    def _warnings_upstream_of_hits(self, order: list[str], plan: dict[str, str]) -> dict[str, list[str]]:
+        """The kept warnings of the nodes upstream of this walk's cache hits that it did
+        not visit (everything after them came from a cache), each given back once. The
+        same hits as the last walk's give the same answer without looking again (an
+        unchanged re-evaluation stays a lookup per output)."""
+        if self.disk is None and not self._n_warned:  # no warning anywhere to give back
+            return {}
+        hits = [nid for nid in order if nid not in plan]
+        if not hits:
+            return {}
+        g = self.graph
+        memo = (g.revision, tuple(self._frame_key(nid) for nid in hits))
+        if self._unvisited_warnings[0] != memo:
+            visited = set(order)
+            unvisited = set().union(*(g.upstream(nid) for nid in hits)) - visited
+            kept = {nid: w for nid in unvisited if (w := self._kept_warnings(self._frame_key(nid)))}
+            if len(kept) > 1:  # said in dataflow order
+                kept = {nid: kept[nid] for nid in g.topological_order() if nid in kept}
+            self._unvisited_warnings = (memo, kept)
+        kept = self._unvisited_warnings[1]
+        for nid, warnings in kept.items():
+            for message in warnings:
+                self._emit("node_warning", node=nid, message=message, cached=True)
+        return {nid: list(w) for nid, w in kept.items()}
 
     def pull(self, *refs: str, frames=None):
         """Values for "node.port" refs (for the shot ``frames``, as ``evaluate`` takes

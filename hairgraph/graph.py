@@ -91,6 +91,10 @@ class Graph:
         """The node and everything that depends on it."""
         return {node_id} | nx.descendants(self._topo, node_id)
 
+    def upstream(self, node_id: str) -> set[str]:
+        """Everything the node depends on (not the node itself)."""
+        return nx.ancestors(self._topo, node_id)
+
     # nodes -------------------------------------------------------------------------
     def unique_id(self, base: str) -> str:
         base = re.sub(r"[^A-Za-z0-9_\-]", "_", base)[:56] or "node"

@@ -62,16 +62,17 @@ def _report_nodes(g, res) -> list[dict]:
         if nid in res.stats:
             rows.append(res.stats[nid].as_report())
         else:
-            rows.append(
-                {
-                    "id": nid,
-                    "type": g.nodes[nid].type_id,
-                    "status": "not needed",
-                    "seconds": 0.0,
-                    "cached": True,
-                    "cache": "not needed",
-                }
-            )
+            row = {
+                "id": nid,
+                "type": g.nodes[nid].type_id,
+                "status": "not needed",
+                "seconds": 0.0,
+                "cached": True,
+                "cache": "not needed",
+            }
+            if res.kept_warnings.get(nid):  # its result is in what the run reused, warnings and all
+                row["warnings"] = list(res.kept_warnings[nid])
+            rows.append(row)
     return rows
 
 

@@ -302,3 +302,24 @@ def test_run_on_bad_input_prints_one_line(run_cli, registry, tmp_path):
     res = run_cli("run", _graph_file(registry, tmp_path, fail=True), "--out", tmp_path / "o")
     assert res.returncode == 2 and len(res.stderr.strip().splitlines()) == 1, res.stderr
     assert "node 'broken' failed: the lock layout is empty" in res.stderr
+
+
+def test_a_cached_run_says_the_warnings_of_the_results_it_reuses(run_cli, registry, tmp_path):
+    g = Graph(registry)
+    g.add("test.source", "s", value=2.0)
+    g.add("test.warn", "warned", message="key frame 95, lock 'side_r2': the stroke is 30 px too long")
+    g.add("test.write", "w", file="result.txt")
+    g.connect("s.out", "warned.a")
+    g.connect("warned.out", "w.a")
+    p = tmp_path / "g.hgraph"
+    save(g, p)
+    out, cache = tmp_path / "out", tmp_path / "cache"
+    first = run_cli("run", p, "--out", out, "--cache", cache)
+    assert first.returncode == 0, first.stderr
+    assert "warning: node 'warned': key frame 95, lock 'side_r2'" in first.stderr
+    again = run_cli("run", p, "--out", out, "--cache", cache)  # every output already written: nothing needed
+    assert again.returncode == 0, again.stderr
+    assert "warning: node 'warned' (kept with its cached result): key frame 95, lock 'side_r2'" in again.stderr
+    rows = {n["id"]: n for n in json.loads((out / "report.json").read_text())["nodes"]}
+    assert rows["warned"]["status"] == "not needed"
+    assert rows["warned"]["warnings"] == ["key frame 95, lock 'side_r2': the stroke is 30 px too long"]

@@ -160,3 +160,46 @@ def test_arrays_on_wires(registry):
     g.connect("arr.out", "total.arr")
     assert g.evaluate("total.out") == 6.0
     assert isinstance(g.evaluate("arr.out"), np.ndarray)
+
+
+def _warned_chain(registry, counter):
+    g = Graph(registry)
+    g.add("test.source", "s", value=2.0, counter=counter.path, tag="s")
+    g.add("test.warn", "warned", counter=counter.path, tag="warned", message="stroke too long")
+    g.add("test.add", "after", k=1.0, counter=counter.path, tag="after")
+    g.connect("s.out", "warned.a")
+    g.connect("warned.out", "after.a")
+    return g
+
+
+def test_warnings_come_back_with_cached_results_memory_disk_and_not_needed(registry, counter, tmp_path):
+    """A warning describes a node's result: a cached result gives it back (memory and
+    disk hits alike, as events marked cached), and a node the walk did not need because
+    what follows it came from a cache still reports it (EvalResult.kept_warnings)."""
+    from hairgraph.cache import DiskCache
+
+    disk = DiskCache(tmp_path / "cache")
+    g = _warned_chain(registry, counter)
+    ev = Evaluator(g, disk=disk)
+    first = ev.evaluate(["warned.out", "after.out"])
+    assert first.stats["warned"].warnings == ["stroke too long"] and first.stats["warned"].cached is None
+    again = ev.evaluate(["warned.out"])  # the memory cache's bare path
+    assert again.stats["warned"].cached == "memory" and again.stats["warned"].warnings == ["stroke too long"]
+
+    fresh = Evaluator(_warned_chain(registry, counter), disk=disk)  # another process, say
+    events = []
+    fresh.subscribe(lambda event, info: events.append((event, dict(info))))
+    res = fresh.evaluate(["warned.out"])
+    assert res.stats["warned"].cached == "disk" and res.stats["warned"].warnings == ["stroke too long"]
+    assert ("node_warning", {"node": "warned", "message": "stroke too long", "cached": True}) in events
+
+    fresh = Evaluator(_warned_chain(registry, counter), disk=disk)
+    res = fresh.evaluate(["after.out"])  # after is on the disk: warned is not needed
+    assert "warned" not in res.stats and res.stats["after"].cached == "disk"
+    assert res.kept_warnings == {"warned": ["stroke too long"]}
+    assert counter() == {"s": 1, "warned": 1, "after": 1}  # nothing computed again for it
+
+    # a change that computes the node again gives its new warnings, and no stale ones
+    g.set("warned.message", "stroke far too long")
+    res = ev.evaluate(["after.out"])
+    assert res.stats["warned"].warnings == ["stroke far too long"] and res.kept_warnings == {}

@@ -245,9 +245,10 @@ class LiveEvaluation(QObject):
             badge = f"dirty · {_short_seconds(self.last_seconds[nid])}"
         self.node_state_changed.emit(nid, state, badge, reason, progress)
 
-    def _set_cached(self, nid):
+    def _set_cached(self, nid, warnings=()):
+        """A node served from a cache, with the warnings its compute gave (kept with it)."""
         t = self.last_seconds.get(nid)
-        self._set_state(nid, "ok", f"cached{f' · {_short_seconds(t)}' if t is not None else ''}")
+        self._set_state(nid, "ok", f"cached{f' · {_short_seconds(t)}' if t is not None else ''}", "; ".join(warnings))
 
     def status_text(self, nid) -> str:
         """A node's state in words, for the parameter panel."""
@@ -292,7 +293,8 @@ class LiveEvaluation(QObject):
             self._set_state(nid, "ok", _short_seconds(st.seconds), reason="; ".join(st.warnings))
         elif event == "node_cached":
             self.last_cached.append(nid)
-            self._set_cached(nid)
+            st = info.get("stats")
+            self._set_cached(nid, st.warnings if st is not None else ())
         elif event == "node_failed":
             st = info["stats"]
             reason = st.error or "failed"
@@ -327,7 +329,14 @@ class LiveEvaluation(QObject):
                 nid = self._job_id(nid)
                 # Memory hits emit no event (the engine keeps that path bare): mark them here.
                 if st.cached and self.states.get(nid, ("",))[0] != "ok" and nid in self.graph.nodes:
-                    self._set_cached(nid)
+                    self._set_cached(nid, st.warnings)
+            for nid, warnings in result.kept_warnings.items():
+                # not needed this time (all after it came from a cache): its result, and
+                # so its warnings, are in what was shown
+                nid = self._job_id(nid)
+                if nid in self.graph.nodes and self.states.get(nid, ("",))[0] in ("ok", ""):
+                    state, text, _ = self.states.get(nid, ("ok", "cached", ""))
+                    self._set_state(nid, state or "ok", text or "cached", "; ".join(warnings))
             n_err = sum(1 for st in result.stats.values() if st.status is NodeStatus.FAILED)
             self.status.emit(
                 f"evaluated: {len(self.last_computed)} computed, "

@@ -164,6 +164,34 @@ def test_windows_sharing_a_disk_cache_reuse_each_others_results(make_window, tes
     assert sorted(alone.last_computed) == sorted([src, add, src2])
 
 
+def test_a_node_served_from_the_cache_still_shows_its_warning(make_window, test_registry, qtbot, tmp_path):
+    """A warning describes a node's result (a stroke the lock cannot follow): opened
+    again over a shared cache, where nothing is computed, the node still shows it, both
+    where its result is read from the cache and where it is not even needed."""
+    import hairgraph
+    from hairgraph.cache import DiskCache
+    from hairgraph.graph import Graph
+
+    g = Graph(test_registry)
+    g.add("test.source", "s", value=2.0)
+    g.add("test.warn", "warned", message="key frame 95, lock 'side_r2': the stroke is 30 px too long")
+    g.add("test.add", "after", k=1.0)
+    g.connect("s.out", "warned.a")
+    g.connect("warned.out", "after.a")
+    path = tmp_path / "g.hgraph"
+    hairgraph.save(g, path)
+    for want in (["warned", "after"], []):  # computed, then all from the cache
+        w = make_window(test_registry, disk=DiskCache(tmp_path / "cache"), auto_eval=False)
+        assert w.open_file(path, confirm=False, offer_recovery=False)
+        w.evaluate_now()
+        assert w.wait_for_evaluation(20) == "ok"
+        assert sorted(w.last_computed) == sorted(want + (["s"] if want else []))
+        state, _, reason = w.states["warned"]
+        assert state == "ok" and "lock 'side_r2': the stroke is 30 px too long" in reason, w.states["warned"]
+        w.worker.disk.flush()
+        w.close()
+
+
 def test_cancel_long_evaluation(make_window, test_registry, qtbot):
     w = make_window(test_registry)
     slow = w.add_node("test.slow", (0, 0), {"seconds": 30.0})

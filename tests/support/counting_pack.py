@@ -61,6 +61,22 @@ class Add:
         return {"out": a + (b or 0.0) + k}
 
 
+@node("test.warn", category="Test")
+class Warn:
+    """a, passed through, with a warning (a node whose result comes with a caveat)."""
+
+    a = In(float)
+    message = Param("the stroke is 30 px longer than the lock", doc="the warning")
+    counter = Param("")
+    tag = Param("warn")
+    out = Out(float)
+
+    def compute(self, a, *, message, counter, tag, ctx):
+        _count(counter, tag)
+        ctx.warn(message)
+        return {"out": a}
+
+
 @node("test.array", category="Test")
 class MakeArray:
     """An array of n values."""
@@ -157,4 +173,4 @@ class WriteFile:
 
 
 def node_classes():
-    return [Source, Add, MakeArray, Sum, Fail, Slow, ReadFile, WriteFile]
+    return [Source, Add, Warn, MakeArray, Sum, Fail, Slow, ReadFile, WriteFile]
