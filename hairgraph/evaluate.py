@@ -216,6 +216,7 @@ class Evaluator:
         # (see _keep_warnings); the last walk's warnings of nodes it did not visit
         self._warnings: dict[str, tuple[str, ...]] = {}
         self._n_warned = 0  # how many of those are not ()
+        self._warnings_lock = threading.Lock()  # nodes computing at once keep theirs
         self._unvisited_warnings: tuple = (None, {})
         # (node, input) -> value for inputs fed from outside (a subgraph preset's
         # exposed inputs); only used by evaluators that have no shared cache.
@@ -776,11 +777,12 @@ class Evaluator:
             self._disk_put(self._warnings_key(key), list(warnings))
 
     def _remember_warnings(self, key: str, warnings: tuple[str, ...]) -> None:
-        self._n_warned -= bool(self._warnings.pop(key, ()))
-        self._warnings[key] = warnings
-        self._n_warned += bool(warnings)
-        while len(self._warnings) > self.MAX_KEPT_WARNINGS:
-            self._n_warned -= bool(self._warnings.pop(next(iter(self._warnings))))
+        with self._warnings_lock:
+            self._n_warned -= bool(self._warnings.pop(key, ()))
+            self._warnings[key] = warnings
+            self._n_warned += bool(warnings)
+            while len(self._warnings) > self.MAX_KEPT_WARNINGS:
+                self._n_warned -= bool(self._warnings.pop(next(iter(self._warnings))))
 
     def _kept_warnings(self, key: str) -> tuple[str, ...]:
         """The warnings kept with the output ``key`` (memory, then disk), () if none."""

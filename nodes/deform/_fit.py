@@ -377,6 +377,8 @@ def fit_to_stroke(
     Eq. 1's measure itself, where the lock's chords and the stroke's differ: against the
     part of the stroke followed, resampled at equal arc length, or the scaled stroke.
     """
+    if shorten not in SHORTEN:
+        raise ValueError(f"shorten: {shorten!r} is not one of {SHORTEN}")
     target_uv = np.asarray(target_uv, np.float64)
     best, fraction, outside, visible, curve = _fit_once(points, target_uv, cam, frame, clear, scale_bits, shorten)
     scale = fraction if shorten == "scale" else np.ones_like(fraction)
