@@ -772,9 +772,12 @@ class Evaluator:
         """Keep a compute's warnings with its output (key ``key``), in memory and on the
         disk (on the disk even where the output itself is not: a frame-aware node's
         pieces are, and a later run that does not need the node still reports them)."""
-        self._remember_warnings(key, tuple(warnings))
-        if warnings and self.disk is not None:
-            self._disk_put(self._warnings_key(key), list(warnings))
+        if warnings:
+            self._remember_warnings(key, tuple(warnings))
+            if self.disk is not None:
+                self._disk_put(self._warnings_key(key), list(warnings))
+        elif key in self._warnings:  # the common case, no warning, costs a lookup
+            self._remember_warnings(key, ())
 
     def _remember_warnings(self, key: str, warnings: tuple[str, ...]) -> None:
         with self._warnings_lock:
