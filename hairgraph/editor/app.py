@@ -153,6 +153,10 @@ class MainWindow(QMainWindow):
         self.progress.hide()
         self.statusBar().addWidget(self.status_label, 1)
         self.statusBar().addPermanentWidget(self.progress)
+        # Qt hides the status line under a passing message only if it is on screen when
+        # the message comes: a file opened before the window shows had the two drawn over
+        # each other. The line follows the message instead, whenever it comes and goes.
+        self.statusBar().messageChanged.connect(lambda text: self.status_label.setVisible(not text))
 
         self.documents.title_changed.connect(self.setWindowTitle)
         self.documents.message.connect(self.show_message)

@@ -31,6 +31,7 @@ from PySide6.QtWidgets import (
     QPlainTextEdit,
     QPushButton,
     QScrollArea,
+    QSizePolicy,
     QSlider,
     QSpinBox,
     QVBoxLayout,
@@ -220,6 +221,9 @@ class ParamWidget(QWidget):
     def _build_json(self):
         self.text = QPlainTextEdit()
         self.text.setFixedHeight(64)
+        # fixed in height, not just sized: an editor expanding vertically makes its row
+        # take the panel's spare height, its box adrift in a gap
+        self.text.setSizePolicy(QSizePolicy.Expanding, QSizePolicy.Fixed)
         self.text.setTabChangesFocus(True)
         self.lay.addWidget(self.text, 1)
         apply_b = QPushButton("Apply")

@@ -124,6 +124,38 @@ def test_param_panel_folds_away_with_nothing_selected(make_window, test_registry
     qtbot.waitUntil(lambda: w.d_params.isVisible())
 
 
+def test_param_panel_stacks_its_rows_at_the_top_list_fields_included(make_window, qtbot):
+    """A list parameter's text field (timeline.transition's c_per_transition) keeps its
+    own height: it took the panel's spare height, its box floating in the middle of a
+    gap and the parameters after it pushed to the panel's foot."""
+    w = make_window(auto_eval=False)
+    w.resize(1920, 1200)
+    _open(w, ROOT / "graphs" / "wind_demo.hgraph")
+    w.show()
+    w.scene.select_nodes(["transition"])
+    qtbot.waitUntil(lambda: w.panel.node_id == "transition" and w.d_params.isVisible())
+    QApplication.processEvents()
+    rows = [w.panel.widgets[name] for name in w.graph.nodes["transition"].type.params]
+    assert max(r.height() for r in rows) <= 80, [(r.p.name, r.height()) for r in rows]
+    bottoms = [r.geometry().bottom() for r in rows]
+    assert bottoms == sorted(bottoms) and bottoms[-1] < 80 * len(rows)  # one after another, from the top
+
+
+def test_a_passing_message_never_lies_over_the_status_line(make_window, qtbot):
+    """As ``hairgraph editor FILE`` opens the file before it shows the window: the
+    "opened" message and the evaluation's status line were drawn over each other."""
+    w = make_window(auto_eval=False)
+    w.hide()  # as the editor is before it opens the file it was given
+    _open(w, ROOT / "graphs" / "wind_demo.hgraph")  # "opened ..." while the window is hidden
+    w.status_label.setText("evaluated: 5 computed, 9 cached")
+    w.show()
+    qtbot.waitExposed(w)
+    assert w.statusBar().currentMessage()
+    assert not w.status_label.isVisible()  # under the message, not beside it
+    w.statusBar().clearMessage()
+    assert w.status_label.isVisible()
+
+
 def test_no_qt_warnings_opening_showing_and_evaluating_a_shipped_graph(make_window, qtbot):
     messages = []
 
