@@ -51,6 +51,7 @@ class ProgressPrinter:
         self.tty = hasattr(self.stream, "isatty") and self.stream.isatty()
         self.quiet = quiet
         self._last: dict[str, float] = {}
+        self._said: set[str] = set()  # the warning lines written
         self._lock = threading.Lock()  # nodes computing at once report from their threads
 
     def __call__(self, event: str, info: dict) -> None:
@@ -80,9 +81,14 @@ class ProgressPrinter:
             self.stream.write(("\r" if self.tty else "") + f"[{nid}] {end}".ljust(110 if self.tty else 0) + "\n")
             self._last.pop(nid, None)
         elif event == "node_warning":
-            # a warning kept with a cached result: said again, as the result still holds it
+            # a warning kept with a cached result: said again, as the result still holds it,
+            # once (the report pulls the matches from the cache after the run)
             kept = " (kept with its cached result)" if info.get("cached") else ""
-            self.stream.write(f"hairgraph: warning: node {nid!r}{kept}: {info['message']}\n")
+            line = f"hairgraph: warning: node {nid!r}{kept}: {info['message']}\n"
+            if kept and line in self._said:
+                return
+            self._said.add(line)
+            self.stream.write(line)
 
 
 def cmd_run(args) -> int:
@@ -145,9 +151,12 @@ def cmd_run(args) -> int:
         reason = " ".join(res.errors[roots[0]].splitlines())
         sys.stderr.write(f"hairgraph: node {roots[0]!r} failed: {reason}{more}\n")
     elif not args.quiet:
+        # the warnings said above scroll away in a farm's log: the summary counts them
+        n_warn = sum(len(s.warnings) for s in res.stats.values()) + sum(map(len, res.kept_warnings.values()))
+        warned = f"{n_warn} warning{'s' * (n_warn != 1)}; " if n_warn else ""
         sys.stderr.write(
             f"hairgraph: {len(res.stats)} nodes ({computed} computed, {cached} from cache) in {wall:.2f} s; "
-            f"report: {out / 'report.json'}\n"
+            f"{warned}report: {out / 'report.json'}\n"
         )
     if res.errors:
         # A node that refused its input (a broken sketch file, an empty mesh, a NaN) is bad

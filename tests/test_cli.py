@@ -320,6 +320,8 @@ def test_a_cached_run_says_the_warnings_of_the_results_it_reuses(run_cli, regist
     again = run_cli("run", p, "--out", out, "--cache", cache)  # every output already written: nothing needed
     assert again.returncode == 0, again.stderr
     assert "warning: node 'warned' (kept with its cached result): key frame 95, lock 'side_r2'" in again.stderr
+    assert "; 1 warning; report:" in first.stderr and "; 1 warning; report:" in again.stderr  # counted in the summary
+    assert again.stderr.count("lock 'side_r2'") == 1  # said once
     rows = {n["id"]: n for n in json.loads((out / "report.json").read_text())["nodes"]}
     assert rows["warned"]["status"] == "not needed"
     assert rows["warned"]["warnings"] == ["key frame 95, lock 'side_r2': the stroke is 30 px too long"]
