@@ -51,7 +51,6 @@ class ProgressPrinter:
         self.tty = hasattr(self.stream, "isatty") and self.stream.isatty()
         self.quiet = quiet
         self._last: dict[str, float] = {}
-        self._said: set[str] = set()  # the warning lines written
         self._lock = threading.Lock()  # nodes computing at once report from their threads
 
     def __call__(self, event: str, info: dict) -> None:
@@ -81,14 +80,9 @@ class ProgressPrinter:
             self.stream.write(("\r" if self.tty else "") + f"[{nid}] {end}".ljust(110 if self.tty else 0) + "\n")
             self._last.pop(nid, None)
         elif event == "node_warning":
-            # a warning kept with a cached result: said again, as the result still holds it,
-            # once (the report pulls the matches from the cache after the run)
+            # a warning kept with a cached result: said again, as the result still holds it
             kept = " (kept with its cached result)" if info.get("cached") else ""
-            line = f"hairgraph: warning: node {nid!r}{kept}: {info['message']}\n"
-            if kept and line in self._said:
-                return
-            self._said.add(line)
-            self.stream.write(line)
+            self.stream.write(f"hairgraph: warning: node {nid!r}{kept}: {info['message']}\n")
 
 
 def cmd_run(args) -> int:

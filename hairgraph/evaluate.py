@@ -30,6 +30,7 @@ could not be followed.
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import os
@@ -210,6 +211,7 @@ class Evaluator:
         self._topo: tuple[int, list[str]] = (-1, [])
         self.cancel_event = threading.Event()
         self._listeners: list[Callable[[str, dict], None]] = []
+        self._unheard = 0  # inside ``unheard()``: no events
         self._unsubscribe = graph.subscribe(self._on_graph_change)
         self.compute_counts: dict[str, int] = {}
         # warnings kept by the key of the output they came with, () where there are none
@@ -239,7 +241,20 @@ class Evaluator:
     def subscribe(self, listener: Callable[[str, dict], None]) -> None:
         self._listeners.append(listener)
 
+    @contextlib.contextmanager
+    def unheard(self):
+        """Evaluations inside tell the listeners nothing: a read of the caches after a run
+        (its report's matches) is not part of the run, and its cached results' warnings
+        were said already."""
+        self._unheard += 1
+        try:
+            yield self
+        finally:
+            self._unheard -= 1
+
     def _emit(self, event: str, **info) -> None:
+        if self._unheard:
+            return
         for fn in list(self._listeners):
             fn(event, info)
 
@@ -801,6 +816,9 @@ class Evaluator:
 
     def _give_back_warnings(self, nid: str, st: NodeStats, warnings: tuple[str, ...]) -> None:
         st.warnings = list(warnings)
+        self._say_kept(nid, warnings)
+
+    def _say_kept(self, nid: str, warnings) -> None:
         for message in warnings:
             self._emit("node_warning", node=nid, message=message, cached=True)
 
@@ -825,8 +843,7 @@ class Evaluator:
             self._unvisited_warnings = (memo, kept)
         kept = self._unvisited_warnings[1]
         for nid, warnings in kept.items():
-            for message in warnings:
-                self._emit("node_warning", node=nid, message=message, cached=True)
+            self._say_kept(nid, warnings)
         return {nid: list(w) for nid, w in kept.items()}
 
     def pull(self, *refs: str, frames=None):

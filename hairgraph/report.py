@@ -89,5 +89,6 @@ def _report_values(ev, g, res) -> dict:
     ]
     if not wanted:
         return {}
-    extra = ev.evaluate(wanted, frames=res.frames)
+    with ev.unheard():  # not part of the run: its listeners heard these nodes' warnings already
+        extra = ev.evaluate(wanted, frames=res.frames)
     return {nid: vals for nid, vals in extra.outputs.items() if nid not in res.outputs}

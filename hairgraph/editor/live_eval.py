@@ -334,9 +334,8 @@ class LiveEvaluation(QObject):
                 # not needed this time (all after it came from a cache): its result, and
                 # so its warnings, are in what was shown
                 nid = self._job_id(nid)
-                if nid in self.graph.nodes and self.states.get(nid, ("",))[0] in ("ok", ""):
-                    state, text, _ = self.states.get(nid, ("ok", "cached", ""))
-                    self._set_state(nid, state or "ok", text or "cached", "; ".join(warnings))
+                if nid in self.graph.nodes and self.states.get(nid, ("ok",))[0] == "ok":
+                    self._set_cached(nid, warnings)
             n_err = sum(1 for st in result.stats.values() if st.status is NodeStatus.FAILED)
             self.status.emit(
                 f"evaluated: {len(self.last_computed)} computed, "

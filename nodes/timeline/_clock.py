@@ -78,9 +78,7 @@ def unit_frames(offset: np.ndarray, elapsed: np.ndarray, rate: float, n_unit_fra
     """
     offset = np.asarray(offset)
     elapsed = np.asarray(elapsed, np.float64)[..., None]
-    if w <= 0.0:  # the clamp, computed as it always was
-        return np.clip(offset + rate * elapsed, 0, n_unit_frames - 1).astype(np.float64)
-    v0 = eased_clamp_inverse(offset, n_unit_frames, w)
+    v0 = eased_clamp_inverse(offset, n_unit_frames, w)  # w 0: the offset, and psi the clamp
     x = eased_clamp(v0 + rate * elapsed, n_unit_frames, w)
     return np.where(elapsed == 0.0, offset.astype(np.float64), x)  # the key frame: the matched frame, exactly
 
@@ -88,7 +86,4 @@ def unit_frames(offset: np.ndarray, elapsed: np.ndarray, rate: float, n_unit_fra
 def played_out(offset: np.ndarray, rate: float, n_unit_frames: int, w: float) -> np.ndarray:
     """Shot frames from the key frame until each lock's clock reaches the unit's last
     frame: (..., K) float64 (0 for a lock matched on its last frame)."""
-    top = float(n_unit_frames - 1)
-    if w <= 0.0:
-        return (top - np.asarray(offset)) / rate
-    return (top + w - eased_clamp_inverse(offset, n_unit_frames, w)) / rate
+    return (n_unit_frames - 1 + w - eased_clamp_inverse(offset, n_unit_frames, w)) / rate
